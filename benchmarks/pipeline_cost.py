@@ -10,7 +10,7 @@ planner defaults) in three modes:
 * ``disk cache``: a fresh module, the PSF read from the cache folder the uncached run filled;
 * ``in memory``: the same module called again (the PSF held by the module).
 
-Each stage (``Glare.last_info.timings``: plan, psf, convolve, response) is given in seconds and as a
+Each stage (``Glare.forward_info(...)[1].timings``: plan, psf, convolve, response) is given in seconds and as a
 ratio to one ``torch.fft.rfft2`` of one channel of the frame zero-padded to the size
 ``fft_convolve`` pads to (``next_fast_len(H + M − 1) × next_fast_len(W + M − 1)``, M the kernel
 size), timed in the same round (median of 7). Rounds interleave the modes. Memory: the peak RSS
@@ -88,9 +88,8 @@ def fft_unit(h: int, w: int, m: int, repeats: int = 7) -> tuple[float, float, tu
     return statistics.median(one), statistics.median(four), (ph, pw)
 
 
-def energy_balance(image: torch.Tensor, module: Glare) -> float:
+def energy_balance(image: torch.Tensor, module: Glare, info) -> float:
     """max over channels of |Σ glared − (Σ stimulus − outside·Σ sources)| / Σ stimulus, float64."""
-    info = module.last_info
     stim = torch.cat(rgb_to_stimulus(image.double()), dim=-3)
     y = module.adapt(image)[0]
     mask = (y >= info.threshold).double()
@@ -122,8 +121,7 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], dict]:
                     bar.set_description(f"round {rnd + 1}: {mode}")
                     if mode == "disk cache":
                         module = Glare(FOV, progress=False, **kwargs)
-                    out, dt, peak, base, load = measure(lambda: module(img))
-                    info = module.last_info
+                    (out, info), dt, peak, base, load = measure(lambda: module.forward_info(img))
                     m = info.psf.out.size
                     unit1, unit4, padded = fft_unit(h, w, m)
                     ref = outputs.setdefault("uncached", out) if mode == "uncached" and rnd == 0 else outputs["uncached"]
@@ -135,17 +133,16 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], dict]:
                     rows.append(row)
                     bar.update(1)
                 if rnd == 0:
-                    plan = module.last_info.plan
-                    psf = module.last_info.psf
+                    plan, psf = info.plan, info.psf
                     bar.set_description("float64 reference")
                     # the same PSF and the same reference white (the automatic one depends on the plan)
-                    same = dict(kwargs, ref_white=module.last_info.ref_white)
+                    same = dict(kwargs, ref_white=info.ref_white)
                     ref64 = Glare(FOV, progress=False, **same).double()(img.double(), psf=psf)
                     err64 = float((outputs["uncached"].double() - ref64).abs().max())
                     meta = dict(shape=tuple(img.shape), padded=padded, kernel=m, plan=plan.summary(),
-                                sources=int(module.last_info.source_pixels), adaptation=module.last_info.adaptation,
-                                threshold=module.last_info.threshold, pupil_mm=plan.eye.pupil_radius * 1e3,
-                                err64=err64, energy=energy_balance(img, module), wavelengths=plan.wavelength_count,
+                                sources=int(info.source_pixels), adaptation=info.adaptation,
+                                threshold=info.threshold, pupil_mm=plan.eye.pupil_radius * 1e3,
+                                err64=err64, energy=energy_balance(img, module, info), wavelengths=plan.wavelength_count,
                                 grid=plan.grid.size, supersample=plan.supersample, computed=plan.out.size)
         for r in rows:
             r["err_vs_float64"] = meta["err64"]

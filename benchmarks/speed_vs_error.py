@@ -749,13 +749,13 @@ def run_pipeline(quick: bool, device: torch.device, log=print) -> list[dict[str,
         _sync(device)
         with peak_memory(device) as box:
             t = time.perf_counter()
-            out = mod(img)
+            out, info = mod.forward_info(img)
             _sync(device)
             cold = time.perf_counter() - t
-        stages = dict(mod.last_info.timings)
-        _, times, peak = time_it(lambda: mod(img), device, repeats=2 if quick else 5)
-        warm_stages = dict(mod.last_info.timings)
-        ref = mod(img.double(), psf=mod.last_info.psf, threshold=mod.last_info.threshold)
+        stages = dict(info.timings)
+        _, times, peak = time_it(lambda: mod.forward_info(img), device, repeats=2 if quick else 5)
+        warm_stages = dict(mod.forward_info(img)[1].timings)
+        ref = mod(img.double(), psf=info.psf, threshold=info.threshold)
         err = float((out.double() - ref).abs().max() / ref.abs().max().clamp_min(1e-30))
     desc = (f"window {plan.out.size}² px of {plan.pixel_pitch * 1e6:.2f} µm, supersample {plan.supersample}, pupil "
             f"{plan.grid.size}² of {plan.grid.spacing * 1e6:.2f} µm, {plan.wavelength_count} wavelengths, "

@@ -27,6 +27,7 @@ from torchglare import Glare
 from torchglare.eye import Eye
 from torchglare.io import write_png
 from torchglare.pipeline import stamp_glare
+from torchglare.response import glare_response
 from torchglare.scenes import daytime, night_driving
 
 from _common import arguments, downscale
@@ -41,11 +42,10 @@ def render(scene, caps: dict, width: int) -> torch.Tensor:
     # as the CLI and demo use them; the stamped version below reuses that white
     g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", progress=True, **caps)
     with torch.no_grad():
-        found = g(image)[0]
-        info = g.last_info
-        white = info.ref_white
+        found, info = g.forward_info(image)
+        found, white = found[0], info.ref_white
         stim = stamp_glare(scene.background[None].double(), scene.positions, scene.luminance, info.psf, area=scene.area)
-        stamped = g.response(stim[:, :3], stim[:, 3:])[0].clamp(0, 1)
+        stamped = glare_response(stim[:, :3], stim[:, 3:], ref_white=white, encoding=g.response.encoding)[0].clamp(0, 1)
     print(f"{scene.name}: {info.source_pixels} source pixels found (threshold {info.threshold:.3g} cd/m²), "
           f"{len(scene.luminance)} sources listed; white {white:.3g} cd/m²; plan: window {info.plan.out.size}², "
           f"{info.plan.wavelength_count} wavelengths; time {sum(info.timings.values()):.1f} s")

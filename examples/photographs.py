@@ -23,6 +23,7 @@ import torch
 
 from torchglare import Glare
 from torchglare.io import read_exr, write_png
+from torchglare.response import GlareResponse
 
 from _common import arguments, HERE, downscale, side_by_side
 
@@ -49,10 +50,9 @@ def main() -> None:
         # the automatic white and the fovea depiction, as the CLI uses them; the plain image reuses that white
         g = Glare(math.radians(fov), exposure=exposure, depiction="fovea", progress=True, **(QUICK if args.quick else CAPS))
         with torch.no_grad():
-            glared = g(image)[0]
-            white = g.last_info.ref_white
-            plain = g.response.forward_rgb(image * exposure)[0].clamp(0, 1)
-        info = g.last_info
+            glared, info = g.forward_info(image)
+            glared, white = glared[0], info.ref_white
+            plain = GlareResponse(ref_white=white, encoding=g.response.encoding).forward_rgb(image * exposure)[0].clamp(0, 1)
         eye = info.plan.eye if info.plan is not None else None
         print(f"{name}: {image.shape[-1]}×{image.shape[-2]}, exposure ×{exposure:g}, adaptation {info.adaptation:.3g} cd/m², "
               f"pupil {eye.pupil_radius * 1e3 if eye else float('nan'):.2f} mm, {info.source_pixels} source pixels, "

@@ -19,13 +19,11 @@ PAIRS = [
     (optics.propagate, optics.Propagation),
     (response.glare_response, response.GlareResponse),
     (response.rgb_to_stimulus, response.RgbToStimulus),
+    (pipeline.glare, pipeline.Glare),
+    (pipeline.stamp_glare, pipeline.GlareStamp),
 ]
 MODULE_ONLY = {"dtype", "device", "learnable"}  # where a module builds its tensors, which it learns
 HELD_INPUT = {optics.PSF: "aperture"}  # a module may hold its input (``forward(aperture=None)``)
-
-# Pairs that do not match yet: the image pipeline's twins (issue 11 item 3, being reworked in
-# torchglare/pipeline). Each entry must really differ, so a fixed pair is moved to PAIRS.
-PENDING = [(pipeline.glare, pipeline.Glare), (pipeline.stamp_glare, pipeline.GlareStamp)]
 
 
 def _params(fn, skip=()):
@@ -61,16 +59,11 @@ def test_function_signature_is_forward_then_init(fn, cls):
     assert _mismatches(fn, cls) == []
 
 
-@pytest.mark.parametrize("fn, cls", PENDING, ids=[c.__name__ for _, c in PENDING])
-def test_pending_pairs_still_differ(fn, cls):
-    assert _mismatches(fn, cls), f"{cls.__name__} now matches {fn.__name__}: move it to PAIRS"
-
-
 def test_every_public_module_is_accounted_for():
     """A new public module gets a functional twin (and a line in PAIRS) or a reason to lack one."""
     # kornia augmentation parts: RandomGlare (its functional form is apply_glare), GlareGenerator (draws settings)
     without_twin = {augment.RandomGlare, augment.GlareGenerator}
-    listed = {cls for _, cls in PAIRS + PENDING} | without_twin
+    listed = {cls for _, cls in PAIRS} | without_twin
     public = set()
     for package in (optics, response, pipeline, augment, torchglare):
         for name in getattr(package, "__all__", []):
@@ -89,15 +82,15 @@ def test_the_mismatch_finder_sees_a_difference():
     assert _mismatches(renamed, optics.PSF)
 
     def redefaulted(lms, rod, background=None, ref_black=0.0, ref_white=100.0, *, background_rod=None, k_cone=2.0,
-                    k_rod=1.0, rod_saturation=10.0, colourspace="sRGB", encoding="linear", check_finite=True):
+                    k_rod=1.0, rod_saturation=10.0, colourspace="sRGB", encoding="srgb", check_finite=True):
         return None
 
     assert _mismatches(redefaulted, response.GlareResponse) == ["k_cone: default 2.0 != 1.0"]
 
 
 # one display-encoding default, stated in torchglare.response.DEFAULT_ENCODING
-ENCODING_ENTRIES = [response.GlareResponse, response.glare_response, pipeline.Glare]
-ENCODING_PENDING = [augment.RandomGlare, augment.apply_glare]  # default "srgb": to use DEFAULT_ENCODING
+ENCODING_ENTRIES = [response.GlareResponse, response.glare_response, pipeline.Glare, pipeline.glare,
+                    augment.RandomGlare, augment.apply_glare]
 
 
 @pytest.mark.parametrize("entry", ENCODING_ENTRIES, ids=lambda e: e.__name__)
@@ -105,13 +98,16 @@ def test_encoding_default_is_stated_once(entry):
     assert inspect.signature(entry).parameters["encoding"].default == response.DEFAULT_ENCODING
 
 
-@pytest.mark.parametrize("entry", ENCODING_PENDING, ids=lambda e: e.__name__)
-def test_pending_encoding_defaults_still_differ(entry):
-    assert inspect.signature(entry).parameters["encoding"].default != response.DEFAULT_ENCODING, (
-        f"{entry.__name__} now uses DEFAULT_ENCODING: move it to ENCODING_ENTRIES")
-
-
 def test_encodings_are_defined_once():
+    from torchglare.augment import apply
     from torchglare.response import ENCODINGS
 
     assert response.DEFAULT_ENCODING in ENCODINGS and set(ENCODINGS) == {"linear", "srgb"}
+    assert apply.ENCODINGS is ENCODINGS
+
+
+def test_the_cli_default_is_the_library_default():
+    from torchglare.cli import _parser
+
+    args = _parser().parse_args(["render", "in.exr", "out.png", "--fov", "40"])
+    assert args.encoding == response.DEFAULT_ENCODING

@@ -60,19 +60,6 @@ class GlareRun:
     timings: dict = field(default_factory=dict)
 
 
-def _stimulus_of(glare, image: torch.Tensor, psf=None, threshold=None):
-    """``(display, lms)`` of one call of ``glare``: the response's cone input is read on its way in
-    (``Glare`` does not return its stimulus)."""
-    seen = {}
-    hook = glare.response.register_forward_pre_hook(lambda module, a: seen.update(lms=a[0]))
-    try:
-        with torch.no_grad():
-            out = glare(image[None], psf=psf, threshold=threshold)
-    finally:
-        hook.remove()
-    return out[0], seen["lms"][0]
-
-
 def uncapped_plan(glare, image: torch.Tensor):
     """The plan of ``glare`` for ``image`` ``(3, H, W)`` without its caps (planning is cheap)."""
     import copy
@@ -87,10 +74,11 @@ def run_glare(glare, image: torch.Tensor, *, psf=None, threshold: float | None =
 
     ``psf`` and ``threshold`` as in :meth:`~torchglare.Glare.forward` (kernels shared by a batch: then
     ``info.plan`` is ``None``)."""
-    display, lms = _stimulus_of(glare, image, psf, threshold)
+    with torch.no_grad():
+        display, info = glare.forward_info(image, psf=psf, threshold=threshold)
+    lms = info.stimulus[0, :3]
     m = torch.as_tensor(lms_to_rgb_matrix(), dtype=lms.dtype, device=lms.device)
     hdr = torch.einsum("rc,chw->rhw", m, lms)
-    info = glare.last_info
     free = uncapped_plan(glare, image) if info.plan is not None else None
     return GlareRun(display, hdr, info, free, dict(info.timings))
 

@@ -29,8 +29,7 @@ def _small_psf(m=9):
 def test_glare_spreads_the_source_and_keeps_the_background():
     g = Glare(FOV, eye=EYE, max_wavelengths=15, max_window=41, ref_white=20.0)
     img = _scene()
-    out = g(img)
-    info = g.last_info
+    out, info = g.forward_info(img)
     assert out.shape == img.shape and info.source_pixels == 1 and info.plan is not None
     assert info.plan.out.size <= 41
     far = out[..., :4, :4]
@@ -82,8 +81,8 @@ def test_batched_equals_single():
 
 def test_dim_scene_has_no_glare_and_bad_input_raises():
     g = Glare(FOV, eye=EYE, ref_white=1.0)
-    out = g(_scene(source=1.0))
-    assert g.last_info.plan is None and g.last_info.source_pixels == 0
+    out, info = g.forward_info(_scene(source=1.0))
+    assert info.plan is None and info.source_pixels == 0
     assert torch.allclose(out[..., 0, 0], out[..., 24, 32])
     with pytest.raises(ValueError, match="NaN"):
         g(_scene(source=float("nan")))

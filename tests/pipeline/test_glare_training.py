@@ -80,10 +80,8 @@ def test_a_tiny_change_plans_and_computes_one_psf(monkeypatch):
     x = _scene()
     y = x.clone()
     y[0, 1, 0, 0] += 1e-6
-    g(x)
-    first = g.last_info.plan
-    g(y)
-    assert counter.calls == 1 and g.last_info.plan == first
+    first = g.forward_info(x)[1].plan
+    assert counter.calls == 1 and g.forward_info(y)[1].plan == first
     assert g.plans.misses == 2 and g.plans.hits == 2  # one threshold and one plan, each planned once
     # without rounding the pupil follows the 1e-6 change: a second PSF (what the rounding saves)
     unrounded = Glare(FOV, max_wavelengths=3, progress=False, cache=False, ref_white=50.0, pupil_step=0.0)
@@ -113,15 +111,15 @@ def test_learnable_settings_get_gradients_and_no_scalar_warning(small_psf):
     assert float(g.response.k_cone.grad.abs()) > 0 and float(g.response.ref_white.grad.abs()) > 0
     with torch.no_grad():
         g.response.ref_white.fill_(42.0)
-    g(_scene())
+    _, info = g.forward_info(_scene())
     assert float(g.response.ref_white.detach()) == 42.0  # a learnt white is never overwritten
-    assert g.last_info.ref_white == 42.0
+    assert info.ref_white == 42.0
 
 
 def test_automatic_white_only_where_asked(small_psf):
     auto = Glare(FOV, eye=EYE, progress=False)
-    auto(_scene(), psf=small_psf)
-    assert auto.last_info.ref_white == pytest.approx(max(5 * auto.last_info.adaptation, 20.0), rel=1e-6)
+    _, info = auto.forward_info(_scene(), psf=small_psf)
+    assert info.ref_white == pytest.approx(max(5 * info.adaptation, 20.0), rel=1e-6)
     with pytest.raises(ValueError, match="learnable ref_white needs a starting value"):
         Glare(FOV, learnable=True)
     with pytest.raises(ValueError, match="pupil_step"):

@@ -78,8 +78,8 @@ def test_automatic_white_keeps_a_small_source_and_a_dark_background():
     img = torch.full((1, 3, 96, 96), 0.05, dtype=torch.float64)
     img[..., 47:50, 47:50] = 1e5
     g = Glare(math.radians(5), eye=Eye(3e-3), max_wavelengths=4, max_pupil_size=256, max_window=31, progress=False)
-    out = g(img)
+    out, info = g.forward_info(img)
     saturated = (out[0].min(0).values >= 0.999).double().mean()
     assert float(saturated) <= 0.031
     assert float(out[0, :, :8, :8].mean()) < 0.5  # a corner of the background
-    assert g.last_info.ref_white > 10 * 0.05
+    assert info.ref_white > 10 * 0.05

@@ -79,8 +79,7 @@ def test_capped_glare_gets_the_planned_window_with_a_tail():
     img = torch.full((1, 3, 48, 64), 0.05, dtype=torch.float64)
     img[..., 24, 32] = 1e6
     g = Glare(fov, eye=Eye(1.5e-3), max_wavelengths=7, max_window=21, max_pupil_size=512, ref_white=1.0, progress=False)
-    g(img)
-    info = g.last_info
+    _, info = g.forward_info(img)
     assert info.plan.out.size == 21 and info.plan.tail is not None and info.plan.tail.size > 21
     assert info.psf.out.size == info.plan.tail.size
     assert torch.allclose(info.psf.kernels.sum((-2, -1)) + info.psf.outside, torch.ones(4, dtype=info.psf.outside.dtype),

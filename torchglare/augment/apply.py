@@ -9,8 +9,8 @@ from kornia.color import linear_rgb_to_rgb, rgb_to_linear_rgb
 
 from ..colorimetry import lms_to_rgb_matrix
 from ..pipeline.sources import add_glare, clamp_unit
+from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response
 from ..response.colour import mix_channels
-from ..response.display import display
 from ..response.stimulus import stimulus_matrix
 
 __all__ = ["apply_glare", "source_weight", "check_ldr_input", "desaturate", "GAMUTS", "MODES", "OUTPUTS", "RESPONSES", "ENCODINGS",
@@ -20,7 +20,6 @@ MODES = ("ldr", "hdr")
 GAMUTS = ("keep", "desaturate")
 OUTPUTS = ("display", "hdr")
 RESPONSES = ("linear", "brightness")
-ENCODINGS = ("srgb", "linear")
 LDR_TOLERANCE = 0.01  # LDR input may leave [0, 1] by this much (rounding, interpolation overshoot)
 
 
@@ -105,7 +104,7 @@ def apply_glare(
     mode: str = "ldr",
     output: str = "display",
     response: str | None = None,
-    encoding: str = "srgb",
+    encoding: str = DEFAULT_ENCODING,
     exposure: float = 1.0,
     white_luminance=100.0,
     source_threshold=0.9,
@@ -152,8 +151,9 @@ def apply_glare(
        reference black and white (``ref_black_scale``, ``ref_white_scale`` × ``white_luminance``), so
        pixels away from the sources come back as they came in; ``response="brightness"`` is the
        paper's response (Eq. 16–18, :func:`torchglare.response.display`: brightness with the
-       sensitivities ``k_cone``, ``k_rod`` and the rod ceiling). Then clamped to [0, 1] and, for
-       ``encoding="srgb"``, sRGB encoded.
+       sensitivities ``k_cone``, ``k_rod`` and the rod ceiling: :func:`~torchglare.response.glare_response`,
+       the response :class:`~torchglare.Glare` uses). Clamped to [0, 1] and, for ``encoding="srgb"``
+       (the default, :data:`~torchglare.response.DEFAULT_ENCODING`), sRGB encoded.
 
     Every setting after ``exposure`` is a number or a ``(B,)`` tensor (one value per sample).
     Differentiable with respect to ``image``: the gradient matches finite differences wherever the
@@ -223,14 +223,12 @@ def apply_glare(
         return out.to(image.dtype)
     black = _per_sample(ref_black_scale, x, "ref_black_scale") * white
     top = _per_sample(ref_white_scale, x, "ref_white_scale") * white
-    if response == "linear":
-        rgb = (mix_channels(to_rgb, glared) - black) / (top - black)
-    else:
-        lms = display(glared[:, :3], glared[:, 3:], ref_black=black, ref_white=top,
-                      k_cone=_per_sample(k_cone, x, "k_cone"), k_rod=_per_sample(k_rod, x, "k_rod"),
-                      rod_saturation=float(rod_saturation), check_finite=False)
-        rgb = mix_channels(to_rgb, lms)
-    rgb = clamp_unit(rgb)
+    if response == "brightness":  # the response stage itself (Eq. 16–18 and the encoding), then the clamp
+        rgb = glare_response(glared[:, :3], glared[:, 3:], ref_black=black, ref_white=top,
+                             k_cone=_per_sample(k_cone, x, "k_cone"), k_rod=_per_sample(k_rod, x, "k_rod"),
+                             rod_saturation=float(rod_saturation), encoding=encoding, check_finite=False)
+        return clamp_unit(rgb).to(image.dtype)
+    rgb = clamp_unit((mix_channels(to_rgb, glared) - black) / (top - black))
     if encoding == "srgb":
         rgb = linear_rgb_to_rgb(rgb)
     return rgb.to(image.dtype)

@@ -11,8 +11,9 @@ from kornia.augmentation import IntensityAugmentationBase2D
 
 from ..colorimetry import lms_to_rgb_matrix
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS
+from ..response import DEFAULT_ENCODING, ENCODINGS
 from ..response.stimulus import stimulus_matrix
-from .apply import ENCODINGS, GAMUTS, MODES, OUTPUTS, RESPONSES, apply_glare, check_choice, check_ldr_input
+from .apply import GAMUTS, MODES, OUTPUTS, RESPONSES, apply_glare, check_choice, check_ldr_input
 from .bank import PSFBank
 from .generator import GlareGenerator, parameter_range
 
@@ -68,7 +69,8 @@ class RandomGlare(IntensityAugmentationBase2D):
             glare in the input's linear scale, no response; LDR: 1 = white, unclamped).
         response: ``"linear"`` (default for LDR: pixels far from sources come back as they came in)
             or ``"brightness"`` (default for HDR: the paper's Eq. 16–18 response).
-        encoding: ``"srgb"`` or ``"linear"`` display output.
+        encoding: ``"srgb"`` (default, :data:`~torchglare.response.DEFAULT_ENCODING`: the LDR input's own
+            encoding) or ``"linear"`` display output.
         exposure: HDR input's factor to cd/m².
         rod_saturation: rod ceiling of Eq. 16, cd/m².
         pupil_radius, area_fraction, source_gain, source_threshold, white_luminance, k_cone, k_rod,
@@ -104,7 +106,7 @@ class RandomGlare(IntensityAugmentationBase2D):
         mode: str = "ldr",
         output: str = "display",
         response: str | None = None,
-        encoding: str = "srgb",
+        encoding: str = DEFAULT_ENCODING,
         exposure: float = 1.0,
         rod_saturation: float = 10.0,
         pupil_radius=(MIN_PUPIL_RADIUS, MAX_PUPIL_RADIUS),

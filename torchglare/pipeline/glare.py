@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
+from ..cache import MemoCache
 from ..eye import Eye
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS, pupil_radius
 from ..optics.grid import Grid
-from ..response import GlareResponse
+from ..response import DEFAULT_ENCODING, GlareResponse, glare_response
 from ..response.colour import mix_channels
 from ..spectral import SpectralPSF, spectral_psf
 from ..spectral.plan import GlarePlan, glare_threshold, plan_glare
@@ -69,7 +70,11 @@ def luminance_of(image: torch.Tensor, colourspace: str = "sRGB") -> torch.Tensor
 
 @dataclass
 class GlareInfo:
-    """What :func:`glare` did: the plan, the PSF, the sources and the time per stage."""
+    """What one call of :class:`Glare` did (:meth:`Glare.forward_info`): the adaptation luminance and the
+    source threshold (cd/m²), the number of source pixels, the plan and the PSF (``None`` when nothing
+    glares), the PSF's ``outside`` fractions, the reference white used (cd/m²), the seconds per stage
+    (``plan``, ``psf``, ``convolve``, ``response``) and the response's input: ``stimulus``, the glared
+    L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods)."""
 
     adaptation: float
     threshold: float
@@ -79,6 +84,7 @@ class GlareInfo:
     outside: torch.Tensor | None
     ref_white: float
     timings: dict = field(default_factory=dict)
+    stimulus: torch.Tensor | None = None
 
 
 def _check_image(image: torch.Tensor, check_finite: bool) -> None:
@@ -113,10 +119,18 @@ class Glare(nn.Module):
     4. The sources are convolved with the energy-normalised L, M, S and rod kernels (zero-padded FFT
        convolution, nothing wraps around) and the rest of the image is added back unchanged: each
        channel's total equals the input's minus ``outside`` × the sources' light.
-    5. :class:`~torchglare.response.GlareResponse` maps the stimulus to display RGB (Eq. 16–18).
+    5. :func:`~torchglare.response.glare_response` maps the stimulus to display RGB (Eq. 16–18) with the
+       settings held by :attr:`response` (a :class:`~torchglare.response.GlareResponse`) and the call's
+       reference white.
 
     Differentiable with respect to the image (the source mask and plan are held fixed for a call)
-    and to the response's parameters. Picklable; no global state.
+    and to the response's parameters. Picklable; no global state. ``forward`` returns the display
+    image; :meth:`forward_info` also returns what the call did (:class:`GlareInfo`: plan, PSF,
+    sources, reference white, timings, stimulus). A call changes no state a second call sees except
+    the documented caches, which a pickled or copied module drops: :attr:`plans`
+    (:class:`~torchglare.pipeline.plan_memo.PlanMemo`: thresholds and plans by luminance level),
+    :attr:`eyes` (:class:`~torchglare.cache.MemoCache`: the latest adapted :class:`~torchglare.eye.Eye`,
+    so its apertures are drawn once) and the latest spectral PSF (:meth:`psf_for`).
 
     Args:
         field_of_view: the image's horizontal field of view, radians.
@@ -130,7 +144,8 @@ class Glare(nn.Module):
             (:func:`~torchglare.pipeline.reference_white.fall_off_white`) and the luminance with glare
             that only 3 % of the pixels exceed (``saturation_white``), so the pattern's fall-off stays
             visible and only its core saturates.
-        k_cone, k_rod, rod_saturation, encoding: response settings (Eq. 16; ``encoding="srgb"``).
+        k_cone, k_rod, rod_saturation, encoding: response settings (Eq. 16; ``encoding`` default
+            :data:`~torchglare.response.DEFAULT_ENCODING`, sRGB; ``"linear"`` for Eq. 17–18's values as they are).
         visible_error: the planner's target error, in thresholds (JND).
         max_wavelengths, max_window: caps on the plan (cost control for interactive use). A capped
             window is continued out to the planned one by the smooth ensemble-mean tail
@@ -168,7 +183,7 @@ class Glare(nn.Module):
         k_cone: float = 1.0,
         k_rod: float = 1.0,
         rod_saturation: float = 10.0,
-        encoding: str = "linear",
+        encoding: str = DEFAULT_ENCODING,
         visible_error: float = 0.5,
         max_wavelengths: int | None = None,
         max_window: int | None = None,
@@ -206,12 +221,12 @@ class Glare(nn.Module):
         self.clamp, self.cache, self.progress, self.check_finite = clamp, cache, progress, check_finite
         self._psf: SpectralPSF | None = None
         self._psf_key = None
-        self.last_info: GlareInfo | None = None
         self.plans = PlanMemo()  # thresholds and plans by rounded luminance levels
+        self.eyes = MemoCache()  # the latest adapted eye, by its quantised pupil radius
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_psf"], state["_psf_key"], state["last_info"] = None, None, None  # recomputed (or read from disk)
+        state["_psf"], state["_psf_key"] = None, None  # recomputed (or read from disk)
         state["plans"] = PlanMemo(self.plans.size)
         return state
 
@@ -240,15 +255,14 @@ class Glare(nn.Module):
 
     def _adapted_eye(self, adaptation: float) -> Eye:
         """The given eye, or the one adapted to ``adaptation``, its pupil radius rounded to a level of
-        :func:`quantised_pupil_radius` (kept while the level stays)."""
+        :func:`quantised_pupil_radius` (kept in :attr:`eyes` while the level stays)."""
         if self.eye is not None:
             return self.eye
-        eye = Eye(quantised_pupil_radius(adaptation, self.pupil_step))
-        memo = self.__dict__.get("_eye_memo")
-        if memo is not None and memo == eye:
-            return memo
-        self._eye_memo = eye
-        return eye
+        radius = quantised_pupil_radius(adaptation, self.pupil_step)
+        if radius not in self.eyes:
+            self.eyes.clear()  # one adapted eye held: the latest level's
+            self.eyes[radius] = Eye(radius)
+        return self.eyes[radius]
 
     def adapt(self, image: torch.Tensor) -> tuple[torch.Tensor, float, Eye, float]:
         """``(luminance, adaptation, eye, threshold)`` for ``image``: Y in cd/m² ``(B, 1, H, W)``, the
@@ -323,7 +337,7 @@ class Glare(nn.Module):
             self._psf, self._psf_key = psf, key
         return self._psf.to(device)
 
-    def forward(self, image: torch.Tensor, psf: SpectralPSF | None = None, threshold: float | None = None) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, *, psf: SpectralPSF | None = None, threshold: float | None = None) -> torch.Tensor:
         """Display RGB of ``image`` with glare.
 
         ``psf`` fixes the kernels (no planning); ``threshold`` fixes the source luminance threshold
@@ -334,18 +348,25 @@ class Glare(nn.Module):
             and bfloat16 are computed in float32) and memory format (``channels_last`` kept); an
             empty batch comes back empty.
         """
+        return self.forward_info(image, psf=psf, threshold=threshold)[0]
+
+    def forward_info(self, image: torch.Tensor, *, psf: SpectralPSF | None = None,
+                     threshold: float | None = None) -> tuple[torch.Tensor, GlareInfo | None]:
+        """``(display, info)``: :meth:`forward`'s output and the :class:`GlareInfo` of the call (``None``
+        for an empty batch), whose ``stimulus`` is ``(B, 4, H, W)`` also for a ``(3, H, W)`` input."""
         _check_image(image, self.check_finite)
         x = image.unsqueeze(0) if image.ndim == 3 else image
         if x.shape[0] == 0:
-            return image.new_empty(image.shape)
-        out = self._glare(x if x.dtype in _COMPUTE else x.float(), psf, threshold).to(image.dtype)
+            return image.new_empty(image.shape), None
+        out, info = self._glare(x if x.dtype in _COMPUTE else x.float(), psf, threshold)
+        out = out.to(image.dtype)
         if image.ndim == 3:
-            return out[0]
+            return out[0], info
         if image.is_contiguous(memory_format=torch.channels_last) and not image.is_contiguous():
             out = out.contiguous(memory_format=torch.channels_last)
-        return out
+        return out, info
 
-    def _glare(self, image: torch.Tensor, psf: SpectralPSF | None, threshold: float | None) -> torch.Tensor:
+    def _glare(self, image: torch.Tensor, psf: SpectralPSF | None, threshold: float | None) -> tuple[torch.Tensor, GlareInfo]:
         t = {}
         t0 = time.perf_counter()
         scaled = image * self.exposure if self.exposure != 1.0 else image
@@ -374,6 +395,8 @@ class Glare(nn.Module):
             glared = stim
         t["convolve"] = time.perf_counter() - t2
         t3 = time.perf_counter()
+        r = self.response
+        white = r.ref_white
         if self.fixed_white is None:  # only where the user asked for it (a learnt white is never touched)
             white = self.auto_white(y, mask, adaptation)
             if plan is not None:
@@ -382,15 +405,16 @@ class Glare(nn.Module):
             if psf is not None and n_src:
                 # photopic luminance with glare: (L + M)/2 is Y for the D65-balanced cone basis of grey light
                 white = max(white, saturation_white(0.5 * (glared[..., 0, :, :] + glared[..., 1, :, :])))
-            with torch.no_grad():
-                self.response.ref_white.fill_(max(white, _scalar(self.response.ref_black) * 1.01 + 1e-6))
-        out = self.response(glared[..., :3, :, :], glared[..., 3:, :, :])
+            white = max(white, _scalar(r.ref_black) * 1.01 + 1e-6)
+        out = glare_response(glared[..., :3, :, :], glared[..., 3:, :, :], ref_black=r.ref_black, ref_white=white,
+                             k_cone=r.k_cone, k_rod=r.k_rod, rod_saturation=r.rod_saturation, colourspace=r.colourspace,
+                             encoding=r.encoding, check_finite=False)
         if self.clamp:
             out = clamp_unit(out)
         t["response"] = time.perf_counter() - t3
-        self.last_info = GlareInfo(adaptation, threshold, n_src, plan, psf, None if psf is None else psf.outside,
-                                   _scalar(self.response.ref_white), t)
-        return out
+        info = GlareInfo(adaptation, threshold, n_src, plan, psf, None if psf is None else psf.outside, _scalar(white), t,
+                         glared.detach())
+        return out, info
 
 
 def _capped(plan: GlarePlan, max_wavelengths: int | None, max_window: int | None) -> GlarePlan:
@@ -411,6 +435,46 @@ def _capped(plan: GlarePlan, max_wavelengths: int | None, max_window: int | None
     return dataclasses.replace(plan, **changes) if changes else plan
 
 
-def glare(image: torch.Tensor, field_of_view: float, **kwargs) -> torch.Tensor:
-    """Functional twin of :class:`Glare`: ``Glare(field_of_view, **kwargs)(image)``."""
-    return Glare(field_of_view, **kwargs)(image)
+def glare(
+    image: torch.Tensor,
+    field_of_view: float,
+    *,
+    psf: SpectralPSF | None = None,
+    threshold: float | None = None,
+    exposure: float = 1.0,
+    eye: Eye | None = None,
+    spectrum="D65",
+    method: str = "ochoa",
+    transform: str = "czt",
+    ref_black: float = 0.0,
+    ref_white: float | None = None,
+    k_cone: float = 1.0,
+    k_rod: float = 1.0,
+    rod_saturation: float = 10.0,
+    encoding: str = DEFAULT_ENCODING,
+    visible_error: float = 0.5,
+    max_wavelengths: int | None = None,
+    max_window: int | None = None,
+    max_pupil_size: int = 8192,
+    clamp: bool = True,
+    cache=True,
+    progress: bool | None = None,
+    check_finite: bool = True,
+    pupil_step: float = PUPIL_STEP,
+    depiction: str = "physical",
+) -> torch.Tensor:
+    """Functional twin of :class:`Glare` (the same settings; ``psf`` and ``threshold`` as in
+    :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
+
+    Each call plans anew (the spectral PSF comes from the on-disk ``cache``); hold a :class:`Glare`
+    to keep the plans and the PSF in memory between calls.
+
+    Shape:
+        ``(B, 3, H, W)`` or ``(3, H, W)`` linear RGB in, the same shape out.
+    """
+    module = Glare(field_of_view, exposure=exposure, eye=eye, spectrum=spectrum, method=method, transform=transform,
+                   ref_black=ref_black, ref_white=ref_white, k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation,
+                   encoding=encoding, visible_error=visible_error, max_wavelengths=max_wavelengths, max_window=max_window,
+                   max_pupil_size=max_pupil_size, clamp=clamp, cache=cache, progress=progress, check_finite=check_finite,
+                   pupil_step=pupil_step, depiction=depiction)
+    return module(image, psf=psf, threshold=threshold)

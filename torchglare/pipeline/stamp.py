@@ -203,7 +203,7 @@ class GlareStamp(nn.Module):
         self.register_buffer("ratio", torch.as_tensor(ratio, dtype=torch.float64).clone())
         self.fft_dtype = fft_dtype
 
-    def forward(self, background: torch.Tensor, positions: torch.Tensor, luminance: torch.Tensor,
+    def forward(self, background: torch.Tensor, positions: torch.Tensor, luminance: torch.Tensor, *,
                 area: torch.Tensor | float = 1.0) -> torch.Tensor:
         """See :func:`stamp_glare`."""
         return stamp_glare(background, positions, luminance, self.kernels, area=area, ratio=self.ratio,

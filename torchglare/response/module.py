@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 
 import kornia
@@ -22,8 +23,16 @@ __all__ = ["GlareResponse", "glare_response", "ENCODINGS", "DEFAULT_ENCODING"]
 SETTINGS = ("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white")
 ENCODINGS = ("linear", "srgb")
 """The display encodings: display-linear RGB, or the sRGB transfer function on top."""
-DEFAULT_ENCODING = "linear"
-"""The one default display encoding of every public entry point (stated here, used everywhere)."""
+DEFAULT_ENCODING = "srgb"
+"""The one default display encoding of every public entry point (stated here, used everywhere):
+display RGB comes sRGB encoded, as PNG writers, image viewers, matplotlib and kornia read values in
+[0, 1]; ``encoding="linear"`` gives the values of Eq. 17–18 as they are (the paper's shader output)."""
+
+
+@functools.lru_cache(maxsize=8)
+def _lms_to_rgb(colourspace: str) -> torch.Tensor:
+    """Eq. 18's matrix as a float64 CPU tensor (computed once per colourspace; read, never written)."""
+    return torch.from_numpy(lms_to_rgb_matrix(colourspace))
 
 
 def _check_encoding(encoding) -> str:
@@ -123,7 +132,7 @@ def glare_response(
     if (check_finite or not isinstance(rod_saturation, torch.Tensor)) and not bool((torch.as_tensor(rod_saturation) > 0).all()):
         raise ParameterError(f"rod_saturation must be positive (cd/m²), got {rod_saturation}")
     _check_stimulus(lms, rod, background, background_rod, check_finite)
-    matrix = torch.from_numpy(lms_to_rgb_matrix(colourspace)).to(lms.device)
+    matrix = _lms_to_rgb(colourspace).to(lms.device)
     return _respond(lms, rod, background, background_rod, settings, matrix, encoding, check_finite)
 
 

@@ -117,14 +117,9 @@ class Stimulus:
 
 def stimulus_of(glare, image: torch.Tensor) -> Stimulus:
     """Run ``glare`` on ``image (3, H, W)`` and keep the response's input (cone and rod stimulus)."""
-    seen = {}
-    hook = glare.response.register_forward_pre_hook(lambda module, a: seen.update(lms=a[0], rod=a[1]))
-    try:
-        with torch.no_grad():
-            glare(image[None])
-    finally:
-        hook.remove()
-    return Stimulus(seen["lms"][0], seen["rod"][0], glare.last_info, glare)
+    with torch.no_grad():
+        _, info = glare.forward_info(image[None])
+    return Stimulus(info.stimulus[0, :3], info.stimulus[0, 3:], info, glare)
 
 
 class ViewerState:
