@@ -37,7 +37,7 @@ def render(psf, size: int, ref_black_is_background: bool):
                        area=area)
     out = []
     for bg in BACKGROUNDS:
-        response = GlareResponse(ref_black=bg if ref_black_is_background else 0.0, ref_white=WHITE)
+        response = GlareResponse(ref_black=bg if ref_black_is_background else 0.0, ref_white=WHITE, encoding="linear")
         out.append(response(stim[:, :3], stim[:, 3:], background=bg)[0].clamp(0, 1))
     return out
 

@@ -48,7 +48,7 @@ def main() -> None:
     for label, source, bg, k_cone, k_rod in CASES:
         stim = stamp_glare(torch.zeros(1, 4, size, size, dtype=torch.float64), centre, torch.tensor([source]), psf,
                            area=area)
-        response = GlareResponse(ref_black=0.0, ref_white=100 * bg, k_cone=k_cone, k_rod=k_rod)
+        response = GlareResponse(ref_black=0.0, ref_white=100 * bg, k_cone=k_cone, k_rod=k_rod, encoding="linear")
         img = response(stim[:, :3], stim[:, 3:], background=bg)[0].clamp(0, 1)
         chroma = (img.amax(0) - img.amin(0))[img.amax(0) > img.amax(0).amin() + 0.02]
         print(f"{label}: source {source:g} cd/m², background {bg:g} cd/m², k_cone {k_cone:g}, k_rod {k_rod:g}: "

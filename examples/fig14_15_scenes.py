@@ -40,7 +40,7 @@ def render(scene, caps: dict, width: int) -> torch.Tensor:
     image = scene.image[None].double()
     # the automatic white (the brightest source's fall-off, at most 3 % saturated) and the fovea depiction,
     # as the CLI and demo use them; the stamped version below reuses that white
-    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", progress=True, **caps)
+    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", encoding="linear", progress=True, **caps)
     with torch.no_grad():
         found, info = g.forward_info(image)
         found, white = found[0], info.ref_white

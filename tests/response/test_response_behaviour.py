@@ -77,7 +77,7 @@ def test_rod_dominated_scene_is_far_less_saturated():
     sat = {}
     for case, peak, bg in (("cone", 1e5, 1e3), ("rod", 1e-2, 1e-4)):
         lms, rod = pattern(peak)
-        response = GlareResponse(ref_black=0.0, ref_white=peak + bg).double()
+        response = GlareResponse(ref_black=0.0, ref_white=peak + bg, encoding="linear").double()
         rgb = response(lms[None], rod[None], bg)[0]
         sat[case] = _saturation(rgb, lms[1] > 1e-2 * peak)
     assert sat["cone"] > 0.1  # visibly coloured

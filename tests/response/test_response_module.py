@@ -71,7 +71,8 @@ def _stimulus(dtype=torch.float64, shape=(2, 3, 6, 5)):
 def test_module_equals_functions(dtype):
     lms, rod = _stimulus(dtype)
     bg = torch.tensor([0.2, 0.3, 0.1], dtype=dtype).view(3, 1, 1)
-    module = GlareResponse(ref_black=0.01, ref_white=300.0, k_cone=0.7, k_rod=2.0, rod_saturation=8.0).to(dtype)
+    module = GlareResponse(ref_black=0.01, ref_white=300.0, k_cone=0.7, k_rod=2.0, rod_saturation=8.0,
+                           encoding="linear").to(dtype)
     expected = lms_to_rgb(
         display(lms, rod, ref_black=0.01, ref_white=300.0, background=bg, background_rod=0.05, k_cone=0.7, k_rod=2.0, rod_saturation=8.0)
     )
@@ -203,7 +204,7 @@ def test_per_channel_path_for_compile_equals_eager_path():
     with per-channel references, backgrounds and sensitivities."""
     ref_white = torch.tensor([100.0, 200.0, 300.0], dtype=torch.float64).view(3, 1, 1)
     k_cone = torch.tensor([0.5, 2.0], dtype=torch.float64).view(2, 1, 1, 1)
-    module = GlareResponse(ref_black=0.01, ref_white=ref_white, k_cone=k_cone).double()
+    module = GlareResponse(ref_black=0.01, ref_white=ref_white, k_cone=k_cone, encoding="linear").double()
     lms, rod = _stimulus(torch.float64)
     for background, background_rod in ((None, None), (0.3, None), (torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64).view(3, 1, 1), 0.05)):
         eager = module(lms, rod, background, background_rod=background_rod)

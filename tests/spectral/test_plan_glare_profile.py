@@ -77,7 +77,8 @@ def test_automatic_white_keeps_a_small_source_and_a_dark_background():
 
     img = torch.full((1, 3, 96, 96), 0.05, dtype=torch.float64)
     img[..., 47:50, 47:50] = 1e5
-    g = Glare(math.radians(5), eye=Eye(3e-3), max_wavelengths=4, max_pupil_size=256, max_window=31, progress=False)
+    g = Glare(math.radians(5), eye=Eye(3e-3), max_wavelengths=4, max_pupil_size=256, max_window=31, progress=False,
+              encoding="linear")  # the display values of Eq. 17-18, as the reference-white rule is stated
     out, info = g.forward_info(img)
     saturated = (out[0].min(0).values >= 0.999).double().mean()
     assert float(saturated) <= 0.031

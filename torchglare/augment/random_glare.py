@@ -9,6 +9,7 @@ from typing import Any
 import torch
 from kornia.augmentation import IntensityAugmentationBase2D
 
+from ..cache import MemoCache
 from ..colorimetry import lms_to_rgb_matrix
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS
 from ..response import DEFAULT_ENCODING, ENCODINGS
@@ -165,21 +166,18 @@ class RandomGlare(IntensityAugmentationBase2D):
             raise ValueError(f"ref_black_scale {ranges['ref_black_scale'][:2]} must stay below ref_white_scale "
                              f"{ranges['ref_white_scale'][:2]}")
         self._param_generator = GlareGenerator(indices, ranges)
+        self.kernel_copies = MemoCache()  # the bank's kernels on the latest device and dtype (dropped when pickled)
         self.register_buffer("rgb_to_stimulus", stimulus_matrix(), persistent=False)
         self.register_buffer("lms_to_rgb", torch.from_numpy(lms_to_rgb_matrix()), persistent=False)
 
     def _kernels(self, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-        """The bank's kernels on ``device`` in ``dtype`` (one copy kept, for the latest device and dtype)."""
-        held = self.__dict__.get("_kernel_copy")
-        if held is None or held.device != device or held.dtype != dtype:
-            held = self.bank.kernels.to(device=device, dtype=dtype)
-            self.__dict__["_kernel_copy"] = held
-        return held
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = super().__getstate__()
-        state.pop("_kernel_copy", None)
-        return state
+        """The bank's kernels on ``device`` in ``dtype`` (one copy kept in :attr:`kernel_copies`, for the
+        latest device and dtype)."""
+        key = (str(device), dtype)
+        if key not in self.kernel_copies:
+            self.kernel_copies.clear()
+            self.kernel_copies[key] = self.bank.kernels.to(device=device, dtype=dtype)
+        return self.kernel_copies[key]
 
     def forward(self, input: torch.Tensor, params: dict[str, torch.Tensor] | None = None, **kwargs) -> torch.Tensor:
         if isinstance(input, torch.Tensor) and not input.is_floating_point():  # before kornia's own TypeError

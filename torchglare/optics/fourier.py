@@ -7,10 +7,10 @@ import torch
 from ..errors import ParameterError
 from .czt import zoom_dft2
 from .grid import Grid
-from .phase import apply, cis, path_turns
+from .phase import apply, cis, complex_dtype, path_turns
 from .resample import resample_field
 
-__all__ = ["fourier_window", "fourier_propagate", "output_phase", "TRANSFORMS"]
+__all__ = ["fourier_window", "fourier_propagate", "fourier_method", "output_phase", "TRANSFORMS"]
 
 TRANSFORMS = ("czt", "fft")
 
@@ -111,3 +111,41 @@ def fourier_propagate(
     if amplitude is not None:
         post = post * amplitude
     return u * post
+
+
+def fourier_method(name: str, pupil_factor, doc: str, amplitude=None):
+    """The method kernel of one member of the Fourier family (Eq. 4, Eq. 7), named ``name``.
+
+    The kernel builds the pupil-side factor ``pupil_factor(grid, wavelength_medium, distance, extra_path,
+    complex dtype, device)`` (unless the caller hands it one as ``factor``), the optional constant
+    ``amplitude(wavelength_medium, distance, complex dtype)``, and calls :func:`fourier_propagate`:
+    the methods differ in these two functions only, so they share one signature and one body.
+    """
+
+    def kernel(
+        field: torch.Tensor,
+        grid: Grid,
+        out: Grid,
+        *,
+        wavelength_medium: torch.Tensor,
+        distance: float,
+        extra_path=None,
+        transform: str = "czt",
+        offset: float = 0.0,
+        algorithm: str = "auto",
+        fft_size: int | None = None,
+        factor: torch.Tensor | None = None,
+        cache: dict | None = None,
+    ) -> torch.Tensor:
+        dtype = complex_dtype(field)
+        if factor is None:
+            factor = pupil_factor(grid, wavelength_medium, distance, extra_path, dtype, field.device)
+        amp = None if amplitude is None else amplitude(wavelength_medium, distance, dtype)
+        return fourier_propagate(field, factor, grid, out, wavelength_medium=wavelength_medium, distance=distance,
+                                 transform=transform, offset=offset, algorithm=algorithm, fft_size=fft_size, amplitude=amp,
+                                 cache=cache)
+
+    kernel.__name__ = kernel.__qualname__ = name
+    kernel.__module__ = pupil_factor.__module__
+    kernel.__doc__ = doc
+    return kernel

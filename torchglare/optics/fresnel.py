@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import torch
 
-from .fourier import fourier_propagate
+from .fourier import fourier_method
 from .grid import Grid
 from .lens import as_radial_path
-from .phase import cis, complex_dtype, path_turns
+from .phase import cis, path_turns, real_dtype
 
 __all__ = ["fresnel", "fresnel_pupil_factor", "fresnel_path", "fresnel_cancels"]
 
@@ -63,29 +63,17 @@ def fresnel_cancels(grid: Grid, distance: float, extra_path) -> bool:
     return float(line.abs().max()) < 1e-21
 
 
-def fresnel(
-    field: torch.Tensor,
-    grid: Grid,
-    out: Grid,
-    *,
-    wavelength_medium: torch.Tensor,
-    distance: float,
-    extra_path=None,
-    transform: str = "czt",
-    offset: float = 0.0,
-    algorithm: str = "auto",
-    fft_size: int | None = None,
-    factor: torch.Tensor | None = None,
-    cache: dict | None = None,
-) -> torch.Tensor:
-    """Eq. 7: ``U = K·F[U e^{jk s/(2z)}](x_i/(λz))``, ``K = e^{jk ρ²/(2z)} / (jλz)`` (global ``e^{jkz}`` dropped).
+def _amplitude(wavelength_medium: torch.Tensor, distance: float, dtype: torch.dtype) -> torch.Tensor:
+    """Eq. 7's ``1/(jλz)`` in the real dtype matching ``dtype``."""
+    return -1j / (wavelength_medium * distance).to(real_dtype(dtype))
+
+
+fresnel = fourier_method("fresnel", fresnel_pupil_factor, amplitude=_amplitude, doc="""Eq. 7: ``U = K·F[U e^{jk s/(2z)}](x_i/(λz))``, ``K = e^{jk ρ²/(2z)} / (jλz)`` (global ``e^{jkz}`` dropped).
+
+    ``fresnel(field, grid, out, *, wavelength_medium, distance, extra_path=None, transform="czt", offset=0.0,
+    algorithm="auto", fft_size=None, factor=None, cache=None)``, as :func:`~torchglare.optics.ochoa.ochoa`
+    (:func:`~torchglare.optics.fourier.fourier_method`).
 
     Shape:
         ``field``: ``(..., N, N)``; output ``(..., M, M)``.
-    """
-    if factor is None:
-        factor = fresnel_pupil_factor(grid, wavelength_medium, distance, extra_path, complex_dtype(field), field.device)
-    amplitude = -1j / (wavelength_medium * distance).to(torch.float32 if complex_dtype(field) == torch.complex64 else torch.float64)
-    return fourier_propagate(field, factor, grid, out, wavelength_medium=wavelength_medium, distance=distance,
-                             transform=transform, offset=offset, algorithm=algorithm, fft_size=fft_size, amplitude=amplitude,
-                             cache=cache)
+    """)

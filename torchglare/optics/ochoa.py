@@ -11,10 +11,10 @@ import math
 
 import torch
 
-from .fourier import fourier_propagate
+from .fourier import fourier_method
 from .grid import Grid
 from .lens import as_radial_path
-from .phase import cis, complex_dtype, path_turns, real_dtype
+from .phase import cis, path_turns, real_dtype
 
 __all__ = ["ochoa", "ochoa_pupil_factor", "ochoa_path"]
 
@@ -64,32 +64,18 @@ def ochoa_pupil_factor(
     return grid.radial(factor, device, rows=rows, work=work)
 
 
-def ochoa(
-    field: torch.Tensor,
-    grid: Grid,
-    out: Grid,
-    *,
-    wavelength_medium: torch.Tensor,
-    distance: float,
-    extra_path=None,
-    transform: str = "czt",
-    offset: float = 0.0,
-    algorithm: str = "auto",
-    fft_size: int | None = None,
-    factor: torch.Tensor | None = None,
-    cache: dict | None = None,
-) -> torch.Tensor:
-    """Eq. 4: ``U(x_i) = z/(2π) F[U (1/r_n − jk) e^{jkr_n} / r_n²](x_i/(λz))``, on the window ``out``.
+ochoa = fourier_method("ochoa", ochoa_pupil_factor, doc="""Eq. 4: ``U(x_i) = z/(2π) F[U (1/r_n − jk) e^{jkr_n} / r_n²](x_i/(λz))``, on the window ``out``.
 
     The global phase ``e^{jkz}`` is dropped, and the output-plane phase ``e^{jk ρ_i²/(2z)}`` that Eq. 4
     leaves out (it does not change |U|²) is applied, so the complex field agrees with ``rs`` and
     ``fresnel``. ``wavelength_medium`` (λ/n, metres, float64) broadcasts against the batch shape of
     ``field`` with two trailing singleton axes.
 
+    ``ochoa(field, grid, out, *, wavelength_medium, distance, extra_path=None, transform="czt", offset=0.0,
+    algorithm="auto", fft_size=None, factor=None, cache=None)``: ``extra_path`` a radial optical path added
+    to the pupil's (a lens), ``factor`` the pupil factor when the caller holds it, ``cache`` the zoom-DFT
+    matrices (:func:`~torchglare.optics.fourier.fourier_method`).
+
     Shape:
         ``field``: ``(..., N, N)``; output ``(..., M, M)``.
-    """
-    if factor is None:
-        factor = ochoa_pupil_factor(grid, wavelength_medium, distance, extra_path, complex_dtype(field), field.device)
-    return fourier_propagate(field, factor, grid, out, wavelength_medium=wavelength_medium, distance=distance,
-                             transform=transform, offset=offset, algorithm=algorithm, fft_size=fft_size, cache=cache)
+    """)

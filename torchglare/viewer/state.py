@@ -19,11 +19,12 @@ from pathlib import Path
 import torch
 
 from ..errors import ParameterError
+from ..response import DEFAULT_ENCODING
 
 __all__ = ["ViewerState", "Stimulus", "RESPONSE_SETTINGS", "SCENE_SETTINGS", "apply_settings", "read_settings"]
 
 RESPONSE_SETTINGS = {"ref_white": 100.0, "ref_black": 0.0, "k_cone": 1.0, "k_rod": 1.0, "rod_saturation": 10.0,
-                     "background": 0.0, "encoding": "linear"}
+                     "background": 0.0, "encoding": DEFAULT_ENCODING}
 """Settings the shader evaluates (no recomputation), with their defaults."""
 SCENE_SETTINGS = {"fov": 40.0, "exposure": 1.0, "pupil_radius": None, "particle_density": None, "particle_seed": 0,
                   "particle_radius": None, "depiction": "fovea",
