@@ -2,7 +2,7 @@
 ``compare`` recomputes them and reports the largest relative difference per call (goal: ≤ 1e-6).
 
     python benchmarks/equivalence.py record /tmp/before.pt     # on the old tree
-    python benchmarks/equivalence.py compare /tmp/before.pt    # on the new tree
+    python benchmarks/equivalence.py compare /tmp/before.pt [REPORT.md [BEFORE-COMMIT]]   # on the new tree
 
 The calls cover the image pipeline (``Glare``, ``glare``, encodings, learnable and fixed settings, a given
 PSF and threshold), stamping, ``apply_glare`` / ``RandomGlare`` (LDR/HDR, both responses, display/HDR
@@ -103,6 +103,13 @@ def _other_calls(out: dict) -> None:
                                                       method=method, check_sampling="ignore", factor_cache=False)
         out[f"PSF {method}"] = optics.PSF(g, w, wavelength=550e-9, focal_length=20e-3, method=method,
                                           check_sampling="ignore", dtype=torch.complex128)(ap)
+    for method in ("ochoa", "fresnel"):  # no lens: Fresnel's quadratic phase does not cancel
+        out[f"propagate {method} no lens"] = optics.propagate(ap, g, w, wavelength=torch.tensor([450e-9, 600e-9]),
+                                                              distance=20e-3, method=method, check_sampling="ignore",
+                                                              factor_cache=False)
+        out[f"propagate {method} fft, float32"] = optics.propagate(ap.to(torch.complex64), g, w, wavelength=500e-9,
+                                                                   distance=20e-3, focal_length=22e-3, method=method,
+                                                                   transform="fft", check_sampling="ignore")
 
 
 def outputs() -> dict:
@@ -115,7 +122,8 @@ def outputs() -> dict:
 def _relative(a: torch.Tensor, b: torch.Tensor) -> float:
     if a.shape != b.shape:
         return math.inf
-    a, b = a.double(), b.double()
+    wide = torch.complex128 if a.is_complex() else torch.float64
+    a, b = a.to(wide), b.to(wide)
     scale = float(a.abs().max())
     return float((a - b).abs().max()) / scale if scale > 0 else float((a - b).abs().max())
 
@@ -129,14 +137,23 @@ def main(argv) -> int:
         return 0
     before = torch.load(path)
     worst = 0.0
-    print("| call | max |Δ| / max |before| |")
-    print("|---|---|")
+    lines = ["| call | max abs difference / max abs before |", "|---|---|"]
     for name, value in before.items():
         err = _relative(value, got[name]) if name in got else math.inf
         worst = max(worst, err)
-        print(f"| {name} | {err:.2e} |")
+        lines.append(f"| {name} | {err:.2e} |")
     missing = set(got) - set(before)
-    print(f"worst {worst:.2e} over {len(before)} calls" + (f"; new calls not compared: {sorted(missing)}" if missing else ""))
+    lines.append("")
+    lines.append(f"worst {worst:.2e} over {len(before)} calls (goal 1e-6)"
+                 + (f"; new calls not compared: {sorted(missing)}" if missing else ""))
+    print("\n".join(lines))
+    if len(argv) > 3:  # a report file: the table with the command and the machine load
+        import os
+        from pathlib import Path
+
+        head = (f"# Before/after equivalence\n\n`python benchmarks/equivalence.py compare {path} {argv[3]}` "
+                f"(load average {os.getloadavg()[0]:.2f}; before: {argv[4] if len(argv) > 4 else 'the recorded tree'})\n\n")
+        Path(argv[3]).write_text(head + "\n".join(lines) + "\n", encoding="utf-8")
     return 0 if worst <= 1e-6 else 1
 
 

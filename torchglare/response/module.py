@@ -157,9 +157,9 @@ class GlareResponse(nn.Module):
         rod_saturation: rod stimulus ceiling (bleaching), cd/m².
         colourspace: RGB colourspace of the output (and of :meth:`forward_rgb`'s input), any of
             colour-science's ``RGB_COLOURSPACES``.
-        encoding: ``"linear"`` (display-linear RGB, 1 at reference white) or ``"srgb"`` (the sRGB
-            transfer function applied by :func:`kornia.color.linear_rgb_to_rgb`). Nothing is
-            clamped in either case.
+        encoding: ``"srgb"`` (the default, :data:`DEFAULT_ENCODING`: the sRGB transfer function applied
+            by :func:`kornia.color.linear_rgb_to_rgb`) or ``"linear"`` (the display values of Eq. 17–18 as
+            they are, 1 at reference white). Nothing is clamped in either case.
         learnable: ``True`` for all of the five settings above, or an iterable of their names, to
             hold them as ``nn.Parameter`` (learnt sensitivities should stay ≥ 0: negative stimulus
             counts as 0).
