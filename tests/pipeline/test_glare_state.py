@@ -44,7 +44,8 @@ def test_forward_changes_no_state_but_the_caches(small_psf, ref_white):
     assert before["attributes"].keys() == after["attributes"].keys()
     for name, tensor in before["tensors"].items():
         assert torch.equal(tensor, after["tensors"][name]), name  # the automatic white is not written into the response
-    assert not hasattr(g, "last_info")
+    with pytest.raises(AttributeError, match="forward_info"):
+        g.last_info  # noqa: B018  (removed, with a pointer to what replaces it)
     dimmer = _scene(background=2.0)
     g(dimmer, psf=small_psf)  # another image in between changes nothing the first one sees
     assert torch.equal(g(_scene(), psf=small_psf), first)
@@ -94,3 +95,16 @@ def test_default_encoding_is_srgb_of_the_linear_values(small_psf):
     linear = Glare(FOV, eye=EYE, ref_white=30.0, encoding="linear", progress=False)(x, psf=small_psf)
     default = Glare(FOV, eye=EYE, ref_white=30.0, progress=False)(x, psf=small_psf)
     torch.testing.assert_close(default, kornia.color.linear_rgb_to_rgb(linear), rtol=1e-12, atol=1e-12)
+
+
+def test_reports_read_the_returned_info_not_the_module():
+    """The command line and the viewer take stimulus, plan and timings from ``forward_info`` (no hooks on
+    the response, no attribute written by ``forward``)."""
+    import inspect
+
+    from torchglare import render
+    from torchglare.viewer import state
+
+    for module in (render, state):
+        source = inspect.getsource(module)
+        assert "forward_info" in source and "register_forward_pre_hook" not in source and "last_info" not in source

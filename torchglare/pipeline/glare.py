@@ -230,6 +230,12 @@ class Glare(nn.Module):
         state["plans"] = PlanMemo(self.plans.size)
         return state
 
+    def __getattr__(self, name: str):
+        if name == "last_info":  # removed: forward keeps no record of the call
+            raise AttributeError("Glare no longer keeps the last call's info (forward changes no state): "
+                                 "use `display, info = glare.forward_info(image)`")
+        return super().__getattr__(name)
+
     def _key(self, image: torch.Tensor, eye: Eye, *values) -> tuple:
         settings = tuple(sorted(self._settings().items()))
         return (*values, eye.cache_key(), image.shape[-1], max(image.shape[-2:]), self.field_of_view,
