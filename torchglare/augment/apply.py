@@ -7,6 +7,8 @@ import numbers
 import torch
 from kornia.color import linear_rgb_to_rgb, rgb_to_linear_rgb
 
+from ..errors import ParameterError, ShapeError
+from ..validation import choice
 from ..colorimetry import lms_to_rgb_matrix
 from ..pipeline.sources import add_glare, clamp_unit
 from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response
@@ -55,7 +57,7 @@ def check_ldr_input(image: torch.Tensor, *, mode: str, check_finite: bool = True
     outside [0, 1] by more than :data:`LDR_TOLERANCE` (``check_finite=False`` skips the value checks)."""
     if not image.is_floating_point():
         hint = " (pass image.float() / 255)" if image.dtype == torch.uint8 else ""
-        raise ValueError(f"image must be floating point, got {image.dtype}{hint}")
+        raise ShapeError(f"image must be floating point, got {image.dtype}{hint}")
     if not check_finite or image.numel() == 0:
         return
     with torch.no_grad():
@@ -77,10 +79,10 @@ def _per_sample(value, like: torch.Tensor, name: str) -> torch.Tensor:
         if value.ndim == 0:
             return value.to(dtype=like.dtype, device=like.device)
         if value.ndim != 1 or value.shape[0] not in (1, like.shape[0]):
-            raise ValueError(f"{name} must be a number or a ({like.shape[0]},) tensor, got shape {tuple(value.shape)}")
+            raise ShapeError(f"{name} must be a number or a ({like.shape[0]},) tensor, got shape {tuple(value.shape)}")
         return value.to(dtype=like.dtype, device=like.device).view(-1, 1, 1, 1)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a number or a tensor, got {type(value).__name__}")
+        raise ParameterError(f"{name} must be a number or a tensor, got {type(value).__name__}")
     return torch.tensor(float(value), dtype=like.dtype, device=like.device)
 
 
@@ -91,10 +93,7 @@ def _luminance_row(like: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ[1], dtype=like.dtype, device=like.device)
 
 
-def check_choice(value, name: str, choices: tuple) -> str:
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
-    return value
+check_choice = choice  # the shared check (torchglare.validation.choice), under the name RandomGlare imports
 
 
 def apply_glare(
@@ -187,12 +186,12 @@ def apply_glare(
     check_choice(gamut, "gamut", GAMUTS)
     if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
         shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-        raise ValueError(f"image must have shape (B, 3, H, W), got {shape}")
+        raise ShapeError(f"image must have shape (B, 3, H, W), got {shape}")
     check_ldr_input(image, mode=mode, check_finite=check_finite)
     rods = output == "display" and response == "brightness"
     channels = 4 if rods else 3
     if kernels.ndim not in (3, 4) or kernels.shape[-3] < channels or kernels.shape[-1] != kernels.shape[-2]:
-        raise ValueError(f"kernels must have shape (B, {channels} or 4, M, M) or ({channels}, M, M), got {tuple(kernels.shape)}")
+        raise ShapeError(f"kernels must have shape (B, {channels} or 4, M, M) or ({channels}, M, M), got {tuple(kernels.shape)}")
     work = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
     x = image.to(work)
     if matrices is None:

@@ -9,6 +9,7 @@ from typing import Any
 import torch
 from kornia.augmentation import IntensityAugmentationBase2D
 
+from ..errors import ParameterError, ShapeError
 from ..cache import MemoCache
 from ..colorimetry import lms_to_rgb_matrix
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS
@@ -128,7 +129,7 @@ class RandomGlare(IntensityAugmentationBase2D):
         super().__init__(p=p, same_on_batch=same_on_batch, keepdim=keepdim)
         self.bank = PSFBank() if bank is None else bank
         if not isinstance(self.bank, PSFBank):
-            raise ValueError(f"bank must be a torchglare.augment.PSFBank, got {type(self.bank).__name__}")
+            raise ParameterError(f"bank must be a torchglare.augment.PSFBank, got {type(self.bank).__name__}")
         self.mode = check_choice(mode, "mode", MODES)
         self.output = check_choice(output, "output", OUTPUTS)
         self.response = check_choice(("linear" if mode == "ldr" else "brightness") if response is None else response,
@@ -136,10 +137,10 @@ class RandomGlare(IntensityAugmentationBase2D):
         self.encoding = check_choice(encoding, "encoding", ENCODINGS)
         for name, value in (("exposure", exposure), ("rod_saturation", rod_saturation)):
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive, finite number, got {value!r}")
+                raise ParameterError(f"{name} must be a positive, finite number, got {value!r}")
         self.exposure, self.rod_saturation = float(exposure), float(rod_saturation)
         if not isinstance(check_finite, bool):
-            raise ValueError(f"check_finite must be True or False, got {check_finite!r}")
+            raise ParameterError(f"check_finite must be True or False, got {check_finite!r}")
         self.check_finite = check_finite
         self.gamut = check_choice(gamut, "gamut", GAMUTS)
 
@@ -148,7 +149,7 @@ class RandomGlare(IntensityAugmentationBase2D):
         indices = [i for i, (r, _, a) in enumerate(self.bank.entries)
                    if radii[0] - _TOLERANCE <= r <= radii[1] + _TOLERANCE and fractions[0] <= a <= fractions[1]]
         if not indices:
-            raise ValueError(f"no bank entry has a pupil radius in {radii[:2]} m and an area fraction in {fractions[:2]}; "
+            raise ParameterError(f"no bank entry has a pupil radius in {radii[:2]} m and an area fraction in {fractions[:2]}; "
                              f"the bank holds radii {self.bank.pupil_radii} and fractions {self.bank.area_fractions}")
         ranges = {
             "source_gain": parameter_range(_DEFAULT_GAIN[mode] if source_gain is None else source_gain, "source_gain",
@@ -163,7 +164,7 @@ class RandomGlare(IntensityAugmentationBase2D):
             "ref_black_scale": parameter_range(ref_black_scale, "ref_black_scale", low=0.0),
         }
         if not ranges["ref_black_scale"][1] < ranges["ref_white_scale"][0]:
-            raise ValueError(f"ref_black_scale {ranges['ref_black_scale'][:2]} must stay below ref_white_scale "
+            raise ParameterError(f"ref_black_scale {ranges['ref_black_scale'][:2]} must stay below ref_white_scale "
                              f"{ranges['ref_white_scale'][:2]}")
         self._param_generator = GlareGenerator(indices, ranges)
         self.kernel_copies = MemoCache()  # the bank's kernels on the latest device and dtype (dropped when pickled)
@@ -192,7 +193,7 @@ class RandomGlare(IntensityAugmentationBase2D):
         transform: torch.Tensor | None = None,
     ) -> torch.Tensor:
         if input.shape[-3] != 3:
-            raise ValueError(f"RandomGlare needs RGB images (B, 3, H, W), got {tuple(input.shape)}")
+            raise ShapeError(f"RandomGlare needs RGB images (B, 3, H, W), got {tuple(input.shape)}")
         check_ldr_input(input, mode=self.mode, check_finite=self.check_finite)
         if input.shape[0] == 0:
             return input

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
+from ..errors import ParameterError, ShapeError
+from ..validation import choice
 from ..cache import MemoCache
 from ..eye import Eye
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS, pupil_radius
@@ -90,16 +92,16 @@ class GlareInfo:
 def _check_image(image: torch.Tensor, check_finite: bool) -> None:
     if not isinstance(image, torch.Tensor) or image.ndim not in (3, 4) or image.shape[-3] != 3:
         shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-        raise ValueError(f"image must be a linear RGB tensor of shape (B, 3, H, W) or (3, H, W), got {shape}")
+        raise ShapeError(f"image must be a linear RGB tensor of shape (B, 3, H, W) or (3, H, W), got {shape}")
     if not image.is_floating_point():
-        raise ValueError(f"image must be floating point, got {image.dtype}")
+        raise ShapeError(f"image must be floating point, got {image.dtype}")
     if check_finite and not bool(torch.isfinite(image).all()):
         raise ValueError("image holds NaN or inf values (pass check_finite=False to skip this check)")
 
 
 def _angle(field_of_view) -> float:
     if isinstance(field_of_view, bool) or not isinstance(field_of_view, numbers.Real) or not (0 < field_of_view < math.pi):
-        raise ValueError(f"field_of_view must be the image's horizontal angle in radians, in (0, π), got {field_of_view!r}")
+        raise ParameterError(f"field_of_view must be the image's horizontal angle in radians, in (0, π), got {field_of_view!r}")
     return float(field_of_view)
 
 
@@ -197,21 +199,19 @@ class Glare(nn.Module):
         depiction: str = "physical",
     ) -> None:
         super().__init__()
-        if depiction not in DEPICTIONS:
-            raise ValueError(f"depiction must be one of {DEPICTIONS}, got {depiction!r}")
-        self.depiction = depiction
+        self.depiction = choice(depiction, "depiction", DEPICTIONS)
         self.field_of_view = _angle(field_of_view)
         if not (isinstance(exposure, numbers.Real) and math.isfinite(exposure) and exposure > 0):
-            raise ValueError(f"exposure must be a positive, finite factor, got {exposure!r}")
+            raise ParameterError(f"exposure must be a positive, finite factor, got {exposure!r}")
         self.exposure = float(exposure)
         self.eye, self.spectrum, self.method, self.transform = eye, spectrum, method, transform
         self.fixed_white = ref_white
         learnt = set(("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white") if learnable is True else
                      () if learnable is False else learnable)
         if ref_white is None and "ref_white" in learnt:
-            raise ValueError("a learnable ref_white needs a starting value: pass ref_white= (None picks one per call)")
+            raise ParameterError("a learnable ref_white needs a starting value: pass ref_white= (None picks one per call)")
         if isinstance(pupil_step, bool) or not isinstance(pupil_step, numbers.Real) or not 0 <= pupil_step <= 0.1:
-            raise ValueError(f"pupil_step must be a relative step in [0, 0.1], got {pupil_step!r}")
+            raise ParameterError(f"pupil_step must be a relative step in [0, 0.1], got {pupil_step!r}")
         self.pupil_step = float(pupil_step)
         self.response = GlareResponse(ref_black=ref_black, ref_white=100.0 if ref_white is None else ref_white,
                                       k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation, encoding=encoding,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ..errors import ParameterError, ShapeError
 from ..response import rgb_to_stimulus
 from ..spectral import SpectralPSF
 from ..spectral.depiction import depict_psf
@@ -28,10 +29,10 @@ def source_stimulus(psf: SpectralPSF) -> torch.Tensor:
     for D65 it is ``(1, 1, 1, 2.46)`` (the LMS basis makes D65 equal-energy in L, M, S).
     """
     if not isinstance(psf, SpectralPSF):
-        raise ValueError(f"psf must be a torchglare.spectral.SpectralPSF, got {type(psf).__name__}")
+        raise ShapeError(f"psf must be a torchglare.spectral.SpectralPSF, got {type(psf).__name__}")
     photopic = float(psf.photopic) * float(psf.info.get("radiant", 1.0))
     if not photopic > 0:
-        raise ValueError("the PSF's source spectrum has no photopic luminance (its wavelengths miss V(λ))")
+        raise ParameterError("the PSF's source spectrum has no photopic luminance (its wavelengths miss V(λ))")
     return psf.weights.to(torch.float64).sum(dim=1) / photopic
 
 
@@ -41,15 +42,15 @@ def _kernels(psf) -> torch.Tensor:
     if isinstance(psf, torch.Tensor) and psf.ndim == 3 and psf.shape[0] == 4 and psf.shape[1] == psf.shape[2]:
         return psf
     shape = tuple(psf.shape) if isinstance(psf, torch.Tensor) else type(psf).__name__
-    raise ValueError(f"psf must be a SpectralPSF or a (4, M, M) tensor of L, M, S, rod kernels, got {shape}")
+    raise ShapeError(f"psf must be a SpectralPSF or a (4, M, M) tensor of L, M, S, rod kernels, got {shape}")
 
 
 def _as_stimulus(background: torch.Tensor) -> torch.Tensor:
     if not isinstance(background, torch.Tensor) or background.ndim != 4 or background.shape[1] not in (3, 4):
         shape = tuple(background.shape) if isinstance(background, torch.Tensor) else type(background).__name__
-        raise ValueError(f"background must be linear RGB (B, 3, H, W) or stimulus (B, 4, H, W) in cd/m², got {shape}")
+        raise ShapeError(f"background must be linear RGB (B, 3, H, W) or stimulus (B, 4, H, W) in cd/m², got {shape}")
     if not background.is_floating_point():
-        raise ValueError(f"background must be floating point, got {background.dtype}")
+        raise ShapeError(f"background must be floating point, got {background.dtype}")
     if background.shape[1] == 4:
         return background
     lms, rod = rgb_to_stimulus(background)
@@ -108,7 +109,7 @@ def stamp_glare(
     stim = _as_stimulus(background)
     if depiction is not None:
         if not isinstance(psf, SpectralPSF) or not isinstance(depiction, SpectralPSF):
-            raise ValueError("depiction needs psf and depiction as SpectralPSFs (the display's and the fovea's)")
+            raise ShapeError("depiction needs psf and depiction as SpectralPSFs (the display's and the fovea's)")
         psf = depict_psf(psf, depiction)
     kernels = _kernels(psf)
     b, _, h, w = stim.shape
@@ -117,7 +118,7 @@ def stamp_glare(
     if pos.ndim == 2:
         pos = pos.expand(b, *pos.shape)
     if pos.ndim != 3 or pos.shape[0] != b or pos.shape[-1] != 2:
-        raise ValueError(f"positions must have shape (N, 2) or (B, N, 2) with B = {b}, got {tuple(positions.shape)}")
+        raise ShapeError(f"positions must have shape (N, 2) or (B, N, 2) with B = {b}, got {tuple(positions.shape)}")
     n = pos.shape[1]
     work = stim.dtype if fft_dtype is None else fft_dtype
     lum = torch.as_tensor(luminance, device=dev)
@@ -125,13 +126,13 @@ def stamp_glare(
     per_channel = lum.ndim >= 2 and lum.shape[-1] == 4 and lum.shape[-2] == n
     if not per_channel:
         if lum.shape not in ((n,), (b, n)):
-            raise ValueError(f"luminance must have shape (N,), (B, N), (N, 4) or (B, N, 4) with N = {n}, "
+            raise ShapeError(f"luminance must have shape (N,), (B, N), (N, 4) or (B, N, 4) with N = {n}, "
                              f"got {tuple(lum.shape)}")
         if ratio is None:
             ratio = source_stimulus(psf) if isinstance(psf, SpectralPSF) else _d65_ratio()
         ratio = torch.as_tensor(ratio, device=dev).to(work)
         if ratio.shape != (4,):
-            raise ValueError(f"ratio must have shape (4,), got {tuple(ratio.shape)}")
+            raise ShapeError(f"ratio must have shape (4,), got {tuple(ratio.shape)}")
         values = lum.expand(b, n)[..., None] * ratio
     else:
         values = lum.expand(b, n, 4)
@@ -140,9 +141,9 @@ def stamp_glare(
         areas = areas.expand(b, n)
     values = values * (areas[..., None] if areas.ndim == 2 else areas)
     if not bool(torch.isfinite(pos).all()):
-        raise ValueError("positions must be finite")
+        raise ParameterError("positions must be finite")
     if not bool(torch.isfinite(values).all()) or bool((values.detach() < 0).any()):
-        raise ValueError("luminance and area must be finite and non-negative")
+        raise ParameterError("luminance and area must be finite and non-negative")
 
     m = kernels.shape[-1]
     r = m // 2
@@ -195,7 +196,7 @@ class GlareStamp(nn.Module):
         super().__init__()
         if depiction is not None:
             if not isinstance(psf, SpectralPSF) or not isinstance(depiction, SpectralPSF):
-                raise ValueError("depiction needs psf and depiction as SpectralPSFs (the display's and the fovea's)")
+                raise ShapeError("depiction needs psf and depiction as SpectralPSFs (the display's and the fovea's)")
             psf = depict_psf(psf, depiction)
         if ratio is None:
             ratio = source_stimulus(psf) if isinstance(psf, SpectralPSF) else _d65_ratio()

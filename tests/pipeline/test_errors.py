@@ -1,0 +1,41 @@
+"""The image pipeline and the augmentation raise one exception type per kind of mistake (issue 11 item 2):
+``ShapeError`` for a tensor of the wrong shape or dtype, ``ParameterError`` for a bad setting."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from torchglare.augment import RandomGlare, apply_glare
+from torchglare.errors import ParameterError, ShapeError
+from torchglare.pipeline import Glare, GlareStamp, stamp_glare
+
+KERNELS = torch.ones(4, 1, 1)
+
+
+@pytest.mark.parametrize("make, error", [
+    (lambda: Glare(4.0), ParameterError),  # a field of view in degrees
+    (lambda: Glare(0.5, exposure=-1.0), ParameterError),
+    (lambda: Glare(0.5, depiction="retina"), ParameterError),
+    (lambda: Glare(0.5, pupil_step=0.5), ParameterError),
+    (lambda: Glare(0.5)(torch.ones(1, 4, 8, 8)), ShapeError),
+    (lambda: Glare(0.5)(torch.ones(1, 3, 8, 8, dtype=torch.int32)), ShapeError),
+    (lambda: stamp_glare(torch.zeros(1, 3, 8, 8), torch.zeros(2, 3), torch.ones(2), KERNELS), ShapeError),
+    (lambda: stamp_glare(torch.zeros(1, 3, 8, 8), torch.zeros(1, 2), -torch.ones(1), KERNELS), ParameterError),
+    (lambda: GlareStamp(torch.ones(3, 1, 1)), ShapeError),
+    (lambda: apply_glare(torch.rand(1, 3, 8, 8), KERNELS, mode="raw"), ParameterError),
+    (lambda: apply_glare(torch.rand(1, 3, 8, 8), torch.ones(2, 3, 3)), ShapeError),
+    (lambda: apply_glare(torch.rand(1, 3, 8, 8), KERNELS, response="brightness", k_cone="one"), ParameterError),
+    (lambda: RandomGlare(bank=object()), ParameterError),
+])
+def test_one_type_per_kind_of_mistake(make, error):
+    with pytest.raises(error):
+        make()
+    assert issubclass(error, ValueError)  # still a ValueError for callers that catch that
+
+
+def test_a_glare_angle_in_degrees_is_named():
+    with pytest.raises(ParameterError, match="radians"):
+        Glare(math.degrees(0.5))
