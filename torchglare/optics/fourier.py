@@ -10,7 +10,7 @@ from .grid import Grid
 from .phase import apply, cis, complex_dtype, path_turns
 from .resample import resample_field
 
-__all__ = ["fourier_window", "fourier_propagate", "fourier_method", "output_phase", "TRANSFORMS"]
+__all__ = ["fourier_window", "fourier_propagate", "fourier_method", "pupil_factor_map", "output_phase", "TRANSFORMS"]
 
 TRANSFORMS = ("czt", "fft")
 
@@ -149,3 +149,11 @@ def fourier_method(name: str, pupil_factor, doc: str, amplitude=None):
     kernel.__module__ = pupil_factor.__module__
     kernel.__doc__ = doc
     return kernel
+
+
+def pupil_factor_map(grid: Grid, factor, wavelength_medium: torch.Tensor, device=None, work: dict | None = None) -> torch.Tensor:
+    """A method's radial pupil factor ``factor(s)`` on ``grid`` (see :meth:`~torchglare.optics.grid.Grid.radial`),
+    evaluated on its quadrant in blocks of rows whose temporaries stay about 16 MB for all of
+    ``wavelength_medium``'s wavelengths together (faster than one pass: they stay in cache)."""
+    rows = max(1, 2**21 // max(1, wavelength_medium.numel() * (grid.centre + 1)))
+    return grid.radial(factor, device, rows=rows, work=work)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from .fourier import fourier_method
+from .fourier import fourier_method, pupil_factor_map
 from .grid import Grid
 from .lens import as_radial_path
 from .phase import cis, path_turns, real_dtype
@@ -49,8 +49,7 @@ def fresnel_pupil_factor(
         path = fresnel_path(s, distance) if extra_fn is None else fresnel_path(s, distance) + extra_fn(s)
         return cis(path_turns(path, lam), dtype) * grid.spacing**2
 
-    rows = max(1, 2**21 // max(1, lam.numel() * (grid.centre + 1)))  # blocks of ~16 MB temporaries: faster
-    return grid.radial(factor, device, rows=rows, work=work)
+    return pupil_factor_map(grid, factor, lam, device, work)
 
 
 def fresnel_cancels(grid: Grid, distance: float, extra_path) -> bool:

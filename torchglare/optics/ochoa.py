@@ -11,7 +11,7 @@ import math
 
 import torch
 
-from .fourier import fourier_method
+from .fourier import fourier_method, pupil_factor_map
 from .grid import Grid
 from .lens import as_radial_path
 from .phase import cis, path_turns, real_dtype
@@ -60,8 +60,7 @@ def ochoa_pupil_factor(
         obliquity = torch.complex((amp / rn).to(rdt).expand(shape), (-k * amp).to(rdt))
         return obliquity * cis(path_turns(path, lam), dtype)
 
-    rows = max(1, 2**21 // max(1, lam.numel() * (grid.centre + 1)))  # blocks of ~16 MB temporaries: faster
-    return grid.radial(factor, device, rows=rows, work=work)
+    return pupil_factor_map(grid, factor, lam, device, work)
 
 
 ochoa = fourier_method("ochoa", ochoa_pupil_factor, doc="""Eq. 4: ``U(x_i) = z/(2π) F[U (1/r_n − jk) e^{jkr_n} / r_n²](x_i/(λz))``, on the window ``out``.
