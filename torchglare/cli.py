@@ -42,10 +42,13 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _number(kind: str, *, zero: bool = False, below: float = math.inf):
-    """An argparse type: a finite number > 0 (≥ 0 with ``zero``) and < ``below``, named ``kind``."""
+def _number(kind: str, *, zero: bool = False, below: float = math.inf, auto: bool = False):
+    """An argparse type: a finite number > 0 (≥ 0 with ``zero``) and < ``below``, named ``kind``
+    (or ``'auto'`` with ``auto``)."""
 
-    def parse(text: str) -> float:
+    def parse(text: str) -> float | str:
+        if auto and text.strip().lower() == "auto":
+            return "auto"
         try:
             v = float(text)
         except ValueError:
@@ -121,8 +124,8 @@ def _add_glare_options(p: argparse.ArgumentParser, *, caps: dict[str, str]) -> N
                    "the brightest source's glare saturates only at its core), cd/m², or a percentile such as p99")
     g.add_argument("--depiction", choices=("fovea", "physical"), default="fovea", help="'fovea' (default): the needles "
                    "the fovea resolves, with the physical light per ring; 'physical': the retinal image at display pitch")
-    g.add_argument("--ref-black", type=_number("luminance in cd/m²", zero=True), default=0.0, metavar="L",
-                   help="luminance shown as black, cd/m² (default 0)")
+    g.add_argument("--ref-black", type=_number("luminance in cd/m² or 'auto'", zero=True, auto=True), default="auto", metavar="L", help="luminance shown as black: 'auto' "
+                   "(default: 0, raised for dark scenes until their background shows dark) or cd/m²")
     g.add_argument("--k-cone", type=_number("sensitivity"), default=1.0, help="cone sensitivity (Eq. 16, default 1)")
     g.add_argument("--k-rod", type=_number("sensitivity"), default=1.0, help="rod sensitivity (Eq. 16, default 1)")
     g.add_argument("--encoding", choices=("linear", "srgb"), default=DEFAULT_ENCODING,

@@ -35,7 +35,8 @@ def _glare(args, fov: float, image, *, eye, exposure: float = 1.0):
     from .render import reference_white
 
     white, why = reference_white(args.ref_white, image, exposure)
-    return Glare(fov, exposure=exposure, eye=eye, spectrum=args.spectrum, method=args.method, ref_black=args.ref_black,
+    black = None if args.ref_black == "auto" else args.ref_black
+    return Glare(fov, exposure=exposure, eye=eye, spectrum=args.spectrum, method=args.method, ref_black=black,
                  ref_white=white, k_cone=args.k_cone, k_rod=args.k_rod, encoding=args.encoding,
                  **({"rod_saturation": args.rod_saturation} if hasattr(args, "rod_saturation") else {}),
                  max_wavelengths=args.max_wavelengths, max_window=args.max_window, max_pupil_size=args.max_pupil_size,

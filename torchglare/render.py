@@ -134,7 +134,8 @@ def describe_run(glare, run: GlareRun, why_white: str, timings: dict, *, indent:
         elif glare.depiction == "fovea":
             lines.append("depiction fovea: the display's pixels are as fine as the fovea's, so the physical kernel is drawn")
         lines.append(_capped_lines(p, run.uncapped))
-    lines.append(f"reference white {info.ref_white:.3g} cd/m² ({why_white}), black {float(glare.response.ref_black):.3g} cd/m²")
+    lines.append(f"reference white {info.ref_white:.3g} cd/m² ({why_white}), black {float(glare.response.ref_black):.3g} cd/m²"
+                 + (" (library rule: raised until a dark background shows dark)" if glare.fixed_black is None else ""))
     lines.append("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
     return [indent + line for line in lines]
 

@@ -28,7 +28,7 @@ def test_entries_run_over_radii_then_seeds_then_densities():
 def test_pixel_pitch_follows_the_field_of_view():
     b = PSFBank(field_of_view=math.radians(40), image_width=1000, cache=False)
     assert b.pixel_pitch == pytest.approx(20e-3 / 1.4 * math.tan(math.radians(40) / 1000), rel=1e-12)
-    assert b.out.size == 65 and b.out.spacing == pytest.approx(b.pixel_pitch, rel=1e-12)
+    assert b.out.size == 161 and b.window == 65 and b.out.spacing == pytest.approx(b.pixel_pitch, rel=1e-12)
 
 
 def test_sampling_holds_the_window_and_integrates_the_pixels():
@@ -102,9 +102,9 @@ def test_key_depends_on_every_setting():
     keys = {base.key}
     for change in (dict(kernel_size=11), dict(image_width=2048), dict(seeds=(0, 2)), dict(wavelengths=5),
                    dict(particles=Particles(transmission=0.5)), dict(method="fresnel"), dict(area_fractions=(0.01,)),
-                   dict(taper=0.25)):
+                   dict(taper=0.1), dict(window=5)):
         keys.add(PSFBank(**{**TINY, **change}, cache=False).key)
-    assert len(keys) == 9
+    assert len(keys) == 10
     assert PSFBank(**TINY, cache="/somewhere/else").key == base.key  # where it is cached is not part of it
 
 

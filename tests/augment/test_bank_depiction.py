@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from torchglare.analysis import needle_measure
@@ -19,3 +20,25 @@ def test_fovea_bank_has_needles_and_the_physical_ring_means():
     cf, cp = needle_measure(lum_f, 5, 19), needle_measure(lum_p, 5, 19)
     assert float(cf.mean_contrast) > 0.2 and float(cf.mean_contrast) > 2 * float(cp.mean_contrast)
     assert float(cf.mean_coherence) > 0.5
+
+
+def test_the_starburst_reaches_past_the_propagated_window():
+    """Only the central ``window`` pixels are propagated; beyond, the physical light is the
+    ensemble-mean tail (it carries light, the kernel plus outside still sums to 1) and the needles
+    are the foveal kernel's continued (contrast there, not a smooth ring)."""
+    kw = dict(pupil_radii=(1e-3,), kernel_size=61, window=25, image_width=256, field_of_view=math.radians(30),
+              wavelengths=12, taper=0.0, cache=False, progress=False)
+    bank = PSFBank(**kw)
+    k, outside = bank.kernels[0].double(), bank.outside[0].double()
+    assert k.shape[-1] == 61
+    assert torch.allclose(k.sum((-2, -1)) + outside, torch.ones(4, dtype=torch.float64), atol=1e-5)
+    r = torch.arange(61, dtype=torch.float64) - 30
+    beyond = torch.sqrt(r[:, None] ** 2 + r[None, :] ** 2) > 14
+    assert float(k[1][beyond].sum()) > 1e-3 * float(k[1].sum())  # light beyond the computed window
+    lum = k[:2].mean(0)
+    outer = needle_measure(lum, 15, 25)
+    assert float(outer.mean_contrast) > 0.1 and float(outer.mean_coherence) > 0.5
+    # the same bank propagated out to its edge: the tail holds the same light per ring to within 30 %
+    full = PSFBank(**{**kw, "window": 61}).kernels[0].double()
+    ring = beyond & (torch.sqrt(r[:, None] ** 2 + r[None, :] ** 2) < 25)
+    assert float(k[1][ring].sum()) == pytest.approx(float(full[1][ring].sum()), rel=0.3)

@@ -7,5 +7,7 @@ same numbers describe the physics (``SpectralPSF.luminance``) and what a picture
 from .needles import NeedleMeasure, needle_measure
 from .plot import plot_needles, plot_radial_profile
 from .profile import radial_profile
+from .starburst import Starburst, starburst_measure
 
-__all__ = ["radial_profile", "needle_measure", "NeedleMeasure", "plot_radial_profile", "plot_needles"]
+__all__ = ["radial_profile", "needle_measure", "NeedleMeasure", "plot_radial_profile", "plot_needles", "Starburst",
+           "starburst_measure"]

@@ -21,8 +21,14 @@ Cost and sampling (per entry; our choice, documented in the README):
   many speckles (a pixel of 29 µm holds ≈ 30² speckles of a 3 mm pupil), so coarse spectral
   sampling leaves little visible error in the pixel-averaged kernels.
 
-The kernels are brought smoothly to zero towards the window's edge (``taper``), and the light so
-removed is counted in ``outside`` with the light that fell beyond the window.
+Kernels reach ``kernel_size // 2`` pixels from a source, but only the central ``window`` pixels are
+propagated: beyond, the physical kernel is the smooth ensemble-mean tail
+(:func:`~torchglare.spectral.tail.extend_psf`) and, with ``depiction="fovea"``, the needles are the
+foveal kernel's continued outward (:func:`~torchglare.spectral.depiction.continue_texture`), so a
+bright highlight's starburst is not cut at the computed window. The foveal kernel takes its
+wavelengths from :func:`~torchglare.spectral.needle_wavelengths` (streaks, not dots, to its edge).
+The kernels are brought smoothly to zero towards their edge (``taper``), and the light so removed
+is counted in ``outside`` with the light that fell beyond the window.
 
 The cost of an entry grows as ``(a·M·p)²`` (pupil radius × window width); see the README for the
 default bank's time and size. The bank is cached on disk (:mod:`torchglare.cache`, atomic writes)
@@ -50,10 +56,14 @@ from ..optics.czt import next_fast_len
 from ..optics.grid import Grid
 from ..spectral import spectral_psf
 from ..spectral.depiction import depict_psf, foveal_pitch
+from ..spectral.tail import extend_psf
+from ..spectral.wavelength_step import needle_wavelengths
 
 __all__ = ["PSFBank", "bank_sampling", "radial_taper"]
 
-_VERSION = 2  # 2: depiction
+_VERSION = 3  # 2: depiction; 3: window + tail, foveal needle wavelengths
+_WINDOW = 65  # default propagated window, pixels
+_FOVEAL_MAX_STEP = 20e-9  # the foveal kernel's coarsest wavelength step (finer where its needles need it)
 _LAMBDA_RANGE = (380e-9, 780e-9)
 
 
@@ -139,6 +149,9 @@ class PSFBank:
         field_of_view: the horizontal field of view, radians, of images ``image_width`` pixels wide.
         image_width: pixels across ``field_of_view``; with it, sets the pixel pitch.
         kernel_size: odd kernel side, pixels (the glare reaches ``kernel_size // 2`` pixels from a source).
+        window: odd side of the propagated part, pixels (default ``min(65, kernel_size)``; the tail and the
+            continued needles beyond). The cost of an entry grows with ``window``², that of a batch
+            with the padded ``image + kernel_size``.
         wavelengths: a count of wavelengths spread evenly over 380–780 nm, or the wavelengths (m).
         spectrum: the sources' spectrum (see :func:`torchglare.spectral.spectral_power`).
         method, transform, lens: propagation settings (see :func:`torchglare.optics.psf`).
@@ -165,7 +178,8 @@ class PSFBank:
     particles: Particles = field(default_factory=Particles)
     field_of_view: float = math.radians(60.0)
     image_width: int = 512
-    kernel_size: int = 65
+    kernel_size: int = 161
+    window: int | None = None
     wavelengths: int | tuple = 12
     spectrum: str = "D65"
     method: str = "ochoa"
@@ -175,7 +189,7 @@ class PSFBank:
     refractive_index: float = 1.4
     max_supersample: int = 64
     min_pupil_samples: int = 64
-    taper: float = 0.5
+    taper: float = 0.25
     depiction: str = "fovea"
     cache: object = field(default=True, compare=False)
     progress: bool | None = field(default=None, compare=False)
@@ -200,6 +214,10 @@ class PSFBank:
         if isinstance(m, bool) or not isinstance(m, numbers.Integral) or m < 3 or m % 2 == 0:
             raise ValueError(f"kernel_size must be an odd integer >= 3 (pixels), got {m!r}")
         set_("kernel_size", int(m))
+        w = min(_WINDOW, m) if self.window is None else self.window
+        if isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 3 or w % 2 == 0 or w > m:
+            raise ValueError(f"window must be an odd integer in [3, kernel_size = {m}] (pixels), got {w!r}")
+        set_("window", int(w))
         wl = self.wavelengths
         if isinstance(wl, numbers.Integral) and not isinstance(wl, bool):
             if wl < 2:
@@ -251,7 +269,7 @@ class PSFBank:
 
     def sampling(self, index: int) -> tuple[Grid, int]:
         """``(pupil grid, supersample)`` of entry ``index`` (:func:`bank_sampling`)."""
-        return bank_sampling(self.entries[index][0], self.pixel_pitch, self.kernel_size,
+        return bank_sampling(self.entries[index][0], self.pixel_pitch, self.window,
                              shortest_wavelength=self.wavelengths[0], focal_length=self.focal_length,
                              refractive_index=self.refractive_index, max_supersample=self.max_supersample,
                              min_pupil_samples=self.min_pupil_samples)
@@ -283,14 +301,18 @@ class PSFBank:
             grid, s = self.sampling(i)
             kw = dict(wavelengths=list(self.wavelengths), spectrum=self.spectrum, method=self.method, transform=self.transform,
                       lens=self.lens, cache=folder if folder is not None else False, progress=False, check_sampling="ignore")
-            psf = spectral_psf(self.eye(i), grid, out=self.out, supersample=s, **kw)
+            eye = self.eye(i)
+            psf = spectral_psf(eye, grid, out=Grid(self.window, self.window * self.pixel_pitch), supersample=s, **kw)
+            psf = extend_psf(psf, eye, self.kernel_size)
             fovea = foveal_pitch(self.focal_length, self.refractive_index)
             if self.depiction == "fovea" and self.pixel_pitch > 1.05 * fovea:
                 # the same pixel count at the fovea's pitch (a smaller window: the entry's grid samples it)
-                s_f = bank_sampling(self.entries[i][0], fovea, self.kernel_size, focal_length=self.focal_length,
+                s_f = bank_sampling(eye.pupil_radius, fovea, self.window, focal_length=self.focal_length,
                                     refractive_index=self.refractive_index, max_supersample=self.max_supersample)[1]
-                foveal = spectral_psf(self.eye(i), grid, out=Grid(self.kernel_size, self.kernel_size * fovea),
-                                      supersample=s_f, **kw)
+                kw["wavelengths"] = list(needle_wavelengths(
+                    self.window // 2 * fovea, eye.pupil_radius, pitch=fovea, focal_length=self.focal_length,
+                    refractive_index=self.refractive_index, max_step=_FOVEAL_MAX_STEP))
+                foveal = spectral_psf(eye, grid, out=Grid(self.window, self.window * fovea), supersample=s_f, **kw)
                 psf = depict_psf(psf, foveal)
             k = psf.kernels.to(torch.float64) * radial_taper(self.kernel_size, self.taper)
             kernels.append(k.to(torch.float32))

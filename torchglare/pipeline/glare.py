@@ -22,7 +22,8 @@ from ..spectral.plan import GlarePlan, glare_threshold, plan_glare
 from ..optics.sampling import band_limited_supersample
 from ..spectral.depiction import depict_psf, foveal_pitch
 from ..spectral.tail import extend_psf
-from .reference_white import fall_off_white, saturation_white
+from ..response import glare_response
+from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
 from .sources import add_glare, clamp_unit
 
@@ -129,7 +130,10 @@ class Glare(nn.Module):
             percentile), the luminance at 0.3 of the brightest source's visible glare radius
             (:func:`~torchglare.pipeline.reference_white.fall_off_white`) and the luminance with glare
             that only 3 % of the pixels exceed (``saturation_white``), so the pattern's fall-off stays
-            visible and only its core saturates.
+            visible and only its core saturates. ``ref_black=None`` picks one per call too
+            (:func:`~torchglare.pipeline.reference_white.dark_black`): 0 for day scenes; for dark
+            ones raised until the median background shows dark (0.18 of white at 0.1 cd/m² and
+            below), never crushing the darkest 1 % of the picture.
         k_cone, k_rod, rod_saturation, encoding: response settings (Eq. 16; ``encoding="srgb"``).
         visible_error: the planner's target error, in thresholds (JND).
         max_wavelengths, max_window: caps on the plan (cost control for interactive use). A capped
@@ -163,7 +167,7 @@ class Glare(nn.Module):
         spectrum="D65",
         method: str = "ochoa",
         transform: str = "czt",
-        ref_black: float = 0.0,
+        ref_black: float | None = 0.0,
         ref_white: float | None = None,
         k_cone: float = 1.0,
         k_rod: float = 1.0,
@@ -190,7 +194,9 @@ class Glare(nn.Module):
             raise ValueError(f"exposure must be a positive, finite factor, got {exposure!r}")
         self.exposure = float(exposure)
         self.eye, self.spectrum, self.method, self.transform = eye, spectrum, method, transform
-        self.fixed_white = ref_white
+        self.fixed_white, self.fixed_black = ref_white, ref_black
+        if ref_black is None and learnable is not False and (learnable is True or "ref_black" in learnable):
+            raise ValueError("a learnable ref_black needs a starting value: pass ref_black= (None picks one per call)")
         learnt = set(("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white") if learnable is True else
                      () if learnable is False else learnable)
         if ref_white is None and "ref_white" in learnt:
@@ -198,7 +204,7 @@ class Glare(nn.Module):
         if isinstance(pupil_step, bool) or not isinstance(pupil_step, numbers.Real) or not 0 <= pupil_step <= 0.1:
             raise ValueError(f"pupil_step must be a relative step in [0, 0.1], got {pupil_step!r}")
         self.pupil_step = float(pupil_step)
-        self.response = GlareResponse(ref_black=ref_black, ref_white=100.0 if ref_white is None else ref_white,
+        self.response = GlareResponse(ref_black=0.0 if ref_black is None else ref_black, ref_white=100.0 if ref_white is None else ref_white,
                                       k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation, encoding=encoding,
                                       learnable=learnable, check_finite=False)
         self.visible_error = visible_error
@@ -237,6 +243,31 @@ class Glare(nn.Module):
         k = max(1, int(round(0.99 * background.numel())))
         p99 = float(background.double().kthvalue(k).values)
         return max(5.0 * adaptation, p99)
+
+    def _auto_black(self, stim: torch.Tensor, mask: torch.Tensor, adaptation: float) -> float:
+        """Reference black for ``ref_black=None`` (:func:`~torchglare.pipeline.reference_white.dark_black`),
+        from the median and 1st-percentile background pixels of the scene's stimulus (without glare:
+        the scene is shown dark, the glare on top of it)."""
+        r = self.response
+        white = _scalar(r.ref_white)
+        if not (r.encoding in ("linear", "srgb") and white > 0):
+            return 0.0
+        flat = stim.detach().movedim(-3, -1).reshape(-1, stim.shape[-3]).to(torch.float64)
+        keep = (mask.detach().reshape(-1) < 0.5)
+        if int(keep.sum()) == 0:
+            return 0.0
+        flat = flat[keep]
+        y = 0.5 * (flat[:, 0] + flat[:, 1])
+        order = torch.argsort(y)
+        pick = lambda q: flat[order[min(len(order) - 1, int(q * len(order)))]].reshape(1, -1, 1, 1)  # noqa: E731
+        settings = dict(ref_white=white, k_cone=_scalar(r.k_cone), k_rod=_scalar(r.k_rod),
+                        rod_saturation=_scalar(r.rod_saturation), colourspace=r.colourspace, encoding=r.encoding)
+
+        def respond(black: float, pixel: torch.Tensor) -> float:
+            out = glare_response(pixel[:, :3], pixel[:, 3:4], ref_black=black, **settings)
+            return float(out.clamp(0.0, 1.0).mean())
+
+        return dark_black(respond, pick(0.5), pick(0.01), adaptation, white)
 
     def _adapted_eye(self, adaptation: float) -> Eye:
         """The given eye, or the one adapted to ``adaptation``, its pupil radius rounded to a level of
@@ -374,6 +405,9 @@ class Glare(nn.Module):
             glared = stim
         t["convolve"] = time.perf_counter() - t2
         t3 = time.perf_counter()
+        if self.fixed_black is None:
+            with torch.no_grad():
+                self.response.ref_black.zero_()  # set below, once the white is known
         if self.fixed_white is None:  # only where the user asked for it (a learnt white is never touched)
             white = self.auto_white(y, mask, adaptation)
             if plan is not None:
@@ -384,6 +418,10 @@ class Glare(nn.Module):
                 white = max(white, saturation_white(0.5 * (glared[..., 0, :, :] + glared[..., 1, :, :])))
             with torch.no_grad():
                 self.response.ref_white.fill_(max(white, _scalar(self.response.ref_black) * 1.01 + 1e-6))
+        if self.fixed_black is None:
+            black = self._auto_black(stim, mask, adaptation)
+            with torch.no_grad():
+                self.response.ref_black.fill_(black)
         out = self.response(glared[..., :3, :, :], glared[..., 3:, :, :])
         if self.clamp:
             out = clamp_unit(out)
