@@ -35,10 +35,11 @@ def test_the_starburst_reaches_past_the_propagated_window():
     r = torch.arange(61, dtype=torch.float64) - 30
     beyond = torch.sqrt(r[:, None] ** 2 + r[None, :] ** 2) > 14
     assert float(k[1][beyond].sum()) > 1e-3 * float(k[1].sum())  # light beyond the computed window
-    lum = k[:2].mean(0)
-    outer = needle_measure(lum, 15, 25)
-    assert float(outer.mean_contrast) > 0.1 and float(outer.mean_coherence) > 0.5
-    # the same bank propagated out to its edge: the tail holds the same light per ring to within 30 %
+    # the same bank propagated out to its edge: the continued needles' contrast within 30 % of its
+    # (the ρ^(-1/2) rule alone gave 0.12 against 0.38), the tail's light per ring within 5 %
     full = PSFBank(**{**kw, "window": 61}).kernels[0].double()
+    outer, truth = needle_measure(k[:2].mean(0), 15, 25), needle_measure(full[:2].mean(0), 15, 25)
+    assert float(outer.mean_contrast) == pytest.approx(float(truth.mean_contrast), rel=0.3)
+    assert float(outer.mean_coherence) > 0.5
     ring = beyond & (torch.sqrt(r[:, None] ** 2 + r[None, :] ** 2) < 25)
-    assert float(k[1][ring].sum()) == pytest.approx(float(full[1][ring].sum()), rel=0.3)
+    assert float(k[1][ring].sum()) == pytest.approx(float(full[1][ring].sum()), rel=0.05)

@@ -313,7 +313,7 @@ class PSFBank:
                     self.window // 2 * fovea, eye.pupil_radius, pitch=fovea, focal_length=self.focal_length,
                     refractive_index=self.refractive_index, max_step=_FOVEAL_MAX_STEP))
                 foveal = spectral_psf(eye, grid, out=Grid(self.window, self.window * fovea), supersample=s_f, **kw)
-                psf = depict_psf(psf, foveal)
+                psf = depict_psf(psf, foveal, eye)
             k = psf.kernels.to(torch.float64) * radial_taper(self.kernel_size, self.taper)
             kernels.append(k.to(torch.float32))
             outside.append((1.0 - k.sum(dim=(-2, -1))).to(torch.float32))

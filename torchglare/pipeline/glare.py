@@ -350,7 +350,7 @@ class Glare(nn.Module):
                 lam_min = plan.wavelengths[0] / plan.eye.refractive_index
                 s = min(16, band_limited_supersample(fovea, plan.eye.pupil_radius, lam_min, plan.eye.focal_length))
                 foveal = spectral_psf(plan.eye, plan.grid, out=Grid(plan.out.size, plan.out.size * fovea), supersample=s, **kw)
-                psf = depict_psf(psf, foveal)
+                psf = depict_psf(psf, foveal, plan.eye)
             self._psf, self._psf_key = psf, key
         return self._psf.to(device)
 
