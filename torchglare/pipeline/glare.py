@@ -25,7 +25,7 @@ from ..spectral.plan import GlarePlan, glare_threshold, plan_glare
 from ..optics.sampling import band_limited_supersample
 from ..spectral.depiction import depict_psf, foveal_pitch
 from ..spectral.tail import extend_psf
-from .reference_white import fall_off_white, saturation_white
+from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
 from .sources import add_glare, clamp_unit
 
@@ -75,8 +75,9 @@ class GlareInfo:
     """What one call of :class:`Glare` did (:meth:`Glare.forward_info`): the adaptation luminance and the
     source threshold (cd/m²), the number of source pixels, the plan and the PSF (``None`` when nothing
     glares), the PSF's ``outside`` fractions, the reference white used (cd/m²), the seconds per stage
-    (``plan``, ``psf``, ``convolve``, ``response``) and the response's input: ``stimulus``, the glared
-    L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods)."""
+    (``plan``, ``psf``, ``convolve``, ``response``), the response's input: ``stimulus``, the glared
+    L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods), and the reference
+    black used (cd/m²)."""
 
     adaptation: float
     threshold: float
@@ -87,6 +88,7 @@ class GlareInfo:
     ref_white: float
     timings: dict = field(default_factory=dict)
     stimulus: torch.Tensor | None = None
+    ref_black: float = 0.0
 
 
 def _check_image(image: torch.Tensor, check_finite: bool) -> None:
@@ -144,8 +146,11 @@ class Glare(nn.Module):
             the larger of :meth:`auto_white` (5× the adaptation luminance or the background's 99th
             percentile), the luminance at 0.3 of the brightest source's visible glare radius
             (:func:`~torchglare.pipeline.reference_white.fall_off_white`) and the luminance with glare
-            that only 3 % of the pixels exceed (``saturation_white``), so the pattern's fall-off stays
-            visible and only its core saturates.
+            that only 1 % of the pixels exceed (``saturation_white``), so the pattern's fall-off stays
+            visible and only its core saturates. ``ref_black=None`` picks one per call too
+            (:func:`~torchglare.pipeline.reference_white.dark_black`): 0 for day scenes; for dark
+            ones raised until the median background shows dark (0.18 of white at 0.1 cd/m² and
+            below), never crushing the darkest 1 % of the picture.
         k_cone, k_rod, rod_saturation, encoding: response settings (Eq. 16; ``encoding`` default
             :data:`~torchglare.response.DEFAULT_ENCODING`, sRGB; ``"linear"`` for Eq. 17–18's values as they are).
         visible_error: the planner's target error, in thresholds (JND).
@@ -180,7 +185,7 @@ class Glare(nn.Module):
         spectrum="D65",
         method: str = "ochoa",
         transform: str = "czt",
-        ref_black: float = 0.0,
+        ref_black: float | None = 0.0,
         ref_white: float | None = None,
         k_cone: float = 1.0,
         k_rod: float = 1.0,
@@ -205,7 +210,9 @@ class Glare(nn.Module):
             raise ParameterError(f"exposure must be a positive, finite factor, got {exposure!r}")
         self.exposure = float(exposure)
         self.eye, self.spectrum, self.method, self.transform = eye, spectrum, method, transform
-        self.fixed_white = ref_white
+        self.fixed_white, self.fixed_black = ref_white, ref_black
+        if ref_black is None and learnable is not False and (learnable is True or "ref_black" in learnable):
+            raise ParameterError("a learnable ref_black needs a starting value: pass ref_black= (None picks one per call)")
         learnt = set(("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white") if learnable is True else
                      () if learnable is False else learnable)
         if ref_white is None and "ref_white" in learnt:
@@ -213,7 +220,7 @@ class Glare(nn.Module):
         if isinstance(pupil_step, bool) or not isinstance(pupil_step, numbers.Real) or not 0 <= pupil_step <= 0.1:
             raise ParameterError(f"pupil_step must be a relative step in [0, 0.1], got {pupil_step!r}")
         self.pupil_step = float(pupil_step)
-        self.response = GlareResponse(ref_black=ref_black, ref_white=100.0 if ref_white is None else ref_white,
+        self.response = GlareResponse(ref_black=0.0 if ref_black is None else ref_black, ref_white=100.0 if ref_white is None else ref_white,
                                       k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation, encoding=encoding,
                                       learnable=learnable, check_finite=False)
         self.visible_error = visible_error
@@ -258,6 +265,30 @@ class Glare(nn.Module):
         k = max(1, int(round(0.99 * background.numel())))
         p99 = float(background.double().kthvalue(k).values)
         return max(5.0 * adaptation, p99)
+
+    def _auto_black(self, stim: torch.Tensor, mask: torch.Tensor, adaptation: float, white: float) -> float:
+        """Reference black for ``ref_black=None`` (:func:`~torchglare.pipeline.reference_white.dark_black`),
+        from the median and 1st-percentile background pixels of the scene's stimulus (without glare:
+        the scene is shown dark, the glare on top of it)."""
+        r = self.response
+        if not (r.encoding in ("linear", "srgb") and white > 0):
+            return 0.0
+        flat = stim.detach().movedim(-3, -1).reshape(-1, stim.shape[-3]).to(torch.float64)
+        keep = (mask.detach().reshape(-1) < 0.5)
+        if int(keep.sum()) == 0:
+            return 0.0
+        flat = flat[keep]
+        y = 0.5 * (flat[:, 0] + flat[:, 1])
+        order = torch.argsort(y)
+        pick = lambda q: flat[order[min(len(order) - 1, int(q * len(order)))]].reshape(1, -1, 1, 1)  # noqa: E731
+        settings = dict(ref_white=white, k_cone=_scalar(r.k_cone), k_rod=_scalar(r.k_rod),
+                        rod_saturation=_scalar(r.rod_saturation), colourspace=r.colourspace, encoding=r.encoding)
+
+        def respond(black: float, pixel: torch.Tensor) -> float:
+            out = glare_response(pixel[:, :3], pixel[:, 3:4], ref_black=black, **settings)
+            return float(out.clamp(0.0, 1.0).mean())
+
+        return dark_black(respond, pick(0.5), pick(0.01), adaptation, white)
 
     def _adapted_eye(self, adaptation: float) -> Eye:
         """The given eye, or the one adapted to ``adaptation``, its pupil radius rounded to a level of
@@ -339,7 +370,7 @@ class Glare(nn.Module):
                 lam_min = plan.wavelengths[0] / plan.eye.refractive_index
                 s = min(16, band_limited_supersample(fovea, plan.eye.pupil_radius, lam_min, plan.eye.focal_length))
                 foveal = spectral_psf(plan.eye, plan.grid, out=Grid(plan.out.size, plan.out.size * fovea), supersample=s, **kw)
-                psf = depict_psf(psf, foveal)
+                psf = depict_psf(psf, foveal, plan.eye)
             self._psf, self._psf_key = psf, key
         return self._psf.to(device)
 
@@ -403,6 +434,7 @@ class Glare(nn.Module):
         t3 = time.perf_counter()
         r = self.response
         white = r.ref_white
+        black = 0.0 if self.fixed_black is None else r.ref_black  # the automatic one is set once the white is known
         if self.fixed_white is None:  # only where the user asked for it (a learnt white is never touched)
             white = self.auto_white(y, mask, adaptation)
             if plan is not None:
@@ -411,15 +443,17 @@ class Glare(nn.Module):
             if psf is not None and n_src:
                 # photopic luminance with glare: (L + M)/2 is Y for the D65-balanced cone basis of grey light
                 white = max(white, saturation_white(0.5 * (glared[..., 0, :, :] + glared[..., 1, :, :])))
-            white = max(white, _scalar(r.ref_black) * 1.01 + 1e-6)
-        out = glare_response(glared[..., :3, :, :], glared[..., 3:, :, :], ref_black=r.ref_black, ref_white=white,
+            white = max(white, _scalar(black) * 1.01 + 1e-6)
+        if self.fixed_black is None:
+            black = self._auto_black(stim, mask, adaptation, _scalar(white))
+        out = glare_response(glared[..., :3, :, :], glared[..., 3:, :, :], ref_black=black, ref_white=white,
                              k_cone=r.k_cone, k_rod=r.k_rod, rod_saturation=r.rod_saturation, colourspace=r.colourspace,
                              encoding=r.encoding, check_finite=False)
         if self.clamp:
             out = clamp_unit(out)
         t["response"] = time.perf_counter() - t3
         info = GlareInfo(adaptation, threshold, n_src, plan, psf, None if psf is None else psf.outside, _scalar(white), t,
-                         glared.detach())
+                         glared.detach(), _scalar(black))
         return out, info
 
 
