@@ -82,7 +82,7 @@ def test_the_mismatch_finder_sees_a_difference():
     assert _mismatches(renamed, optics.PSF)
 
     def redefaulted(lms, rod, background=None, ref_black=0.0, ref_white=100.0, *, background_rod=None, k_cone=2.0,
-                    k_rod=1.0, rod_saturation=10.0, colourspace="sRGB", encoding="srgb", check_finite=True):
+                    k_rod=1.0, rod_saturation=10.0, colourspace="sRGB", encoding="auto", check_finite=True):
         return None
 
     assert _mismatches(redefaulted, response.GlareResponse) == ["k_cone: default 2.0 != 1.0"]
@@ -102,7 +102,7 @@ def test_encodings_are_defined_once():
     from torchglare.augment import apply
     from torchglare.response import ENCODINGS
 
-    assert response.DEFAULT_ENCODING in ENCODINGS and set(ENCODINGS) == {"linear", "srgb"}
+    assert response.DEFAULT_ENCODING in ENCODINGS and set(ENCODINGS) == {"auto", "linear", "srgb"}
     assert apply.ENCODINGS is ENCODINGS
 
 

@@ -128,9 +128,9 @@ def _add_glare_options(p: argparse.ArgumentParser, *, caps: dict[str, str]) -> N
                    "(default: 0, raised for dark scenes until their background shows dark) or cd/m²")
     g.add_argument("--k-cone", type=_number("sensitivity"), default=1.0, help="cone sensitivity (Eq. 16, default 1)")
     g.add_argument("--k-rod", type=_number("sensitivity"), default=1.0, help="rod sensitivity (Eq. 16, default 1)")
-    g.add_argument("--encoding", choices=("linear", "srgb"), default=DEFAULT_ENCODING,
-                   help=f"display encoding (default {DEFAULT_ENCODING}): 'srgb' applies the sRGB curve to the "
-                        "display values, as image viewers expect; 'linear' writes the values of Eq. 17-18 as they are")
+    g.add_argument("--encoding", choices=("auto", "linear", "srgb"), default=DEFAULT_ENCODING,
+                   help=f"display encoding (default {DEFAULT_ENCODING}: Eq. 17-18's brightness values as they are, "
+                        "the paper's); 'srgb' applies the sRGB curve on top")
     for name, what in (("wavelengths", "the wavelengths of the spectral PSF"), ("window", "the PSF window, pixels; "
                        "glare beyond it is the smooth tail"), ("pupil-size", "the pupil grid, samples per side")):
         g.add_argument(f"--max-{name}", type=_count, default=None, metavar="N",

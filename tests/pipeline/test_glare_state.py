@@ -88,13 +88,15 @@ def test_functional_twin_takes_the_module_settings(small_psf):
         torchglare.glare(x, FOV, psf=small_psf, k_cones=1.0)  # a misspelt setting is refused, not swallowed
 
 
-def test_default_encoding_is_srgb_of_the_linear_values(small_psf):
+def test_default_encoding_keeps_the_brightness_values_and_srgb_is_one_argument_away(small_psf):
     import kornia
 
     x = _scene()
     linear = Glare(FOV, eye=EYE, ref_white=30.0, encoding="linear", progress=False)(x, psf=small_psf)
     default = Glare(FOV, eye=EYE, ref_white=30.0, progress=False)(x, psf=small_psf)
-    torch.testing.assert_close(default, kornia.color.linear_rgb_to_rgb(linear), rtol=1e-12, atol=1e-12)
+    srgb = Glare(FOV, eye=EYE, ref_white=30.0, encoding="srgb", progress=False)(x, psf=small_psf)
+    torch.testing.assert_close(default, linear, rtol=0, atol=0)  # "auto": Eq. 17-18 as they are
+    torch.testing.assert_close(srgb, kornia.color.linear_rgb_to_rgb(linear), rtol=1e-12, atol=1e-12)
 
 
 def test_reports_read_the_returned_info_not_the_module():

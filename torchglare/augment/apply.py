@@ -11,7 +11,7 @@ from ..errors import ParameterError, ShapeError
 from ..validation import choice
 from ..colorimetry import lms_to_rgb_matrix
 from ..pipeline.sources import add_glare, clamp_unit
-from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response
+from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response, resolve_encoding
 from ..response.colour import mix_channels
 from ..response.stimulus import stimulus_matrix
 
@@ -151,8 +151,10 @@ def apply_glare(
        pixels away from the sources come back as they came in; ``response="brightness"`` is the
        paper's response (Eq. 16–18, :func:`torchglare.response.display`: brightness with the
        sensitivities ``k_cone``, ``k_rod`` and the rod ceiling: :func:`~torchglare.response.glare_response`,
-       the response :class:`~torchglare.Glare` uses). Clamped to [0, 1] and, for ``encoding="srgb"``
-       (the default, :data:`~torchglare.response.DEFAULT_ENCODING`), sRGB encoded.
+       the response :class:`~torchglare.Glare` uses). Clamped to [0, 1]; the default ``encoding="auto"``
+       (:data:`~torchglare.response.DEFAULT_ENCODING`) sRGB-encodes the linear response's output,
+       like its input, and leaves the brightness response's as Eq. 17–18 give it; ``"srgb"`` and
+       ``"linear"`` force one.
 
     Every setting after ``exposure`` is a number or a ``(B,)`` tensor (one value per sample).
     Differentiable with respect to ``image``: the gradient matches finite differences wherever the
@@ -228,6 +230,6 @@ def apply_glare(
                              rod_saturation=float(rod_saturation), encoding=encoding, check_finite=False)
         return clamp_unit(rgb).to(image.dtype)
     rgb = clamp_unit((mix_channels(to_rgb, glared) - black) / (top - black))
-    if encoding == "srgb":
+    if resolve_encoding(encoding, linear_light=True) == "srgb":  # linear light: sRGB again, like the input
         rgb = linear_rgb_to_rgb(rgb)
     return rgb.to(image.dtype)

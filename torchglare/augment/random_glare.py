@@ -71,8 +71,9 @@ class RandomGlare(IntensityAugmentationBase2D):
             glare in the input's linear scale, no response; LDR: 1 = white, unclamped).
         response: ``"linear"`` (default for LDR: pixels far from sources come back as they came in)
             or ``"brightness"`` (default for HDR: the paper's Eq. 16–18 response).
-        encoding: ``"srgb"`` (default, :data:`~torchglare.response.DEFAULT_ENCODING`: the LDR input's own
-            encoding) or ``"linear"`` display output.
+        encoding: ``"auto"`` (default, :data:`~torchglare.response.DEFAULT_ENCODING`: the linear response's
+            output sRGB encoded, like the input; the brightness response's as Eq. 17–18 give it),
+            ``"srgb"`` or ``"linear"``.
         exposure: HDR input's factor to cd/m².
         rod_saturation: rod ceiling of Eq. 16, cd/m².
         pupil_radius, area_fraction, source_gain, source_threshold, white_luminance, k_cone, k_rod,

@@ -271,7 +271,7 @@ class Glare(nn.Module):
         from the median and 1st-percentile background pixels of the scene's stimulus (without glare:
         the scene is shown dark, the glare on top of it)."""
         r = self.response
-        if not (r.encoding in ("linear", "srgb") and white > 0):
+        if not white > 0:
             return 0.0
         flat = stim.detach().movedim(-3, -1).reshape(-1, stim.shape[-3]).to(torch.float64)
         keep = (mask.detach().reshape(-1) < 0.5)

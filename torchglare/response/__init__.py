@@ -15,7 +15,7 @@ from .constants import SRGB_CURVE, response_constants
 from .combine import combined_brightness
 from .display import display
 from .levels import brightness_levels
-from .module import DEFAULT_ENCODING, ENCODINGS, GlareResponse, glare_response
+from .module import DEFAULT_ENCODING, ENCODINGS, GlareResponse, glare_response, resolve_encoding
 from .stimulus import RgbToStimulus, rgb_to_stimulus, stimulus_matrix
 from .tvi import TVI_CURVES, TviCurve, tvi
 
@@ -24,6 +24,7 @@ __all__ = [
     "BrightnessFit",
     "DEFAULT_ENCODING",
     "ENCODINGS",
+    "resolve_encoding",
     "GlareResponse",
     "RgbToStimulus",
     "SRGB_CURVE",

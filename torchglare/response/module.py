@@ -18,25 +18,39 @@ from .combine import combined_brightness_unchecked
 from .display import display_unchecked
 from .stimulus import _check_rgb, stimulus_from_matrix, stimulus_matrix
 
-__all__ = ["GlareResponse", "glare_response", "ENCODINGS", "DEFAULT_ENCODING"]
+__all__ = ["GlareResponse", "glare_response", "ENCODINGS", "DEFAULT_ENCODING", "resolve_encoding"]
 
 SETTINGS = ("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white")
-ENCODINGS = ("linear", "srgb")
+ENCODINGS = ("auto", "linear", "srgb")
 """The display encodings: display-linear RGB, or the sRGB transfer function on top."""
-DEFAULT_ENCODING = "srgb"
+def _check_encoding(encoding) -> str:
+    return choice(encoding, "encoding", ENCODINGS)
+
+
+DEFAULT_ENCODING = "auto"
 """The one default display encoding of every public entry point (stated here, used everywhere):
-display RGB comes sRGB encoded, as PNG writers, image viewers, matplotlib and kornia read values in
-[0, 1]; ``encoding="linear"`` gives the values of Eq. 17–18 as they are (the paper's shader output)."""
+``"auto"`` writes each output in the encoding its values already have. Eq. 17–18's values are a
+brightness scale — levels of Eq. 15 between the reference black and white, already perceptual —
+and are written as they are (``"linear"``, the paper's shader output; the sRGB curve on top would
+lift a night road from 0.17 to 0.44). Outputs that are linear light — ``apply_glare`` /
+``RandomGlare`` with ``response="linear"``, which add the glare to decoded sRGB input — are sRGB
+encoded again, like their input (``"srgb"``). :func:`resolve_encoding` is the rule; ``"linear"``
+and ``"srgb"`` force one."""
+
+
+def resolve_encoding(encoding: str, *, linear_light: bool = False) -> str:
+    """``"linear"`` or ``"srgb"``: ``encoding`` itself, or for ``"auto"`` ``"srgb"`` when the values are
+    linear light and ``"linear"`` when they are Eq. 17's brightness (:data:`DEFAULT_ENCODING`)."""
+    encoding = _check_encoding(encoding)
+    if encoding == "auto":
+        return "srgb" if linear_light else "linear"
+    return encoding
 
 
 @functools.lru_cache(maxsize=8)
 def _lms_to_rgb(colourspace: str) -> torch.Tensor:
     """Eq. 18's matrix as a float64 CPU tensor (computed once per colourspace; read, never written)."""
     return torch.from_numpy(lms_to_rgb_matrix(colourspace))
-
-
-def _check_encoding(encoding) -> str:
-    return choice(encoding, "encoding", ENCODINGS)
 
 
 def _check_stimulus(lms, rod, background, background_rod, check_finite: bool) -> None:
@@ -157,9 +171,9 @@ class GlareResponse(nn.Module):
         rod_saturation: rod stimulus ceiling (bleaching), cd/m².
         colourspace: RGB colourspace of the output (and of :meth:`forward_rgb`'s input), any of
             colour-science's ``RGB_COLOURSPACES``.
-        encoding: ``"srgb"`` (the default, :data:`DEFAULT_ENCODING`: the sRGB transfer function applied
-            by :func:`kornia.color.linear_rgb_to_rgb`) or ``"linear"`` (the display values of Eq. 17–18 as
-            they are, 1 at reference white). Nothing is clamped in either case.
+        encoding: ``"auto"`` (the default, :data:`DEFAULT_ENCODING`) or ``"linear"``: the display values
+            of Eq. 17–18 as they are, 1 at reference white; ``"srgb"``: the sRGB transfer function
+            (:func:`kornia.color.linear_rgb_to_rgb`) on top. Nothing is clamped in any case.
         learnable: ``True`` for all of the five settings above, or an iterable of their names, to
             hold them as ``nn.Parameter`` (learnt sensitivities should stay ≥ 0: negative stimulus
             counts as 0).

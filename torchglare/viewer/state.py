@@ -34,7 +34,7 @@ SCENE_SETTINGS = {"fov": 40.0, "exposure": 1.0, "pupil_radius": None, "particle_
 INFO_KEYS = ("source",)  # said in the JSON, not a setting
 _POSITIVE = ("fov", "exposure", "ref_white", "k_cone", "k_rod", "rod_saturation", "pupil_radius", "particle_radius")
 _COUNTS = ("max_wavelengths", "max_window", "max_pupil_size")
-_CHOICES = {"method": ("ochoa", "rs", "fresnel"), "precision": ("float32", "float64"), "encoding": ("linear", "srgb"),
+_CHOICES = {"method": ("ochoa", "rs", "fresnel"), "precision": ("float32", "float64"), "encoding": ("auto", "linear", "srgb"),
             "depiction": ("fovea", "physical")}
 
 
