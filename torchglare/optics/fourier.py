@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 
 from ..errors import ParameterError
-from .czt import zoom_dft2
+from .centred_dft import centred_zoom_dft2
+from .czt import zoom_dft2, zoom_dft_algorithm
 from .grid import Grid
 from .phase import apply, cis, path_turns
 from .resample import resample_field
@@ -26,6 +27,7 @@ def fourier_window(
     algorithm: str = "auto",
     fft_size: int | None = None,
     cache: dict | None = None,
+    factor: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """``G(x, y) = Σ_n g[n] exp(-2πj (x·x_n + y·y_n) / scale)`` at the samples of ``out``.
 
@@ -45,11 +47,19 @@ def fourier_window(
         scale: ``λ_m·z`` in m², a float64 tensor broadcasting against ``g.shape[:-2]``.
         cache: passed to :func:`~torchglare.optics.czt.zoom_dft2` (``czt``): keeps the DFT matrix
             for a caller whose window and scale are fixed (a module); ``None`` builds it per call.
+        factor: an optional complex factor (the pupil factor): the sum is over ``g · factor``. With ``czt``, no ``offset`` and the matrix
+            algorithm, the window is centred on the axis and
+            :func:`~torchglare.optics.centred_dft.centred_zoom_dft2` evaluates it (real GEMMs, half
+            the multiply-adds, a real ``g`` never cast to complex).
 
     Shape:
         Output ``(..., M, M)`` with the batch shape of ``g`` and ``scale`` broadcast.
     """
     scale = torch.as_tensor(scale, dtype=torch.float64, device=g.device)
+    if transform == "czt" and offset == 0.0 and _matrix_path(g, out.size, algorithm):
+        return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache)
+    if factor is not None:
+        g = apply(g, factor)
     if transform == "czt":
         step = out.spacing * grid.spacing / scale
         start = (offset - out.centre * out.spacing) * grid.spacing / scale
@@ -73,6 +83,11 @@ def fourier_window(
         # one spacing per leading index (wavelengths lead); the rest of the batch shares it
         src_spacing = src_spacing.expand(lead).reshape(lead[0], -1)[:, 0]
     return resample_field(spectrum, src_spacing.reshape(-1), out, offset=offset)
+
+
+def _matrix_path(g: torch.Tensor, m: int, algorithm: str) -> bool:
+    n = g.shape[-1]
+    return g.shape[-2] == n and (algorithm == "matmul" or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul"))
 
 
 def output_phase(out: Grid, wavelength_medium: torch.Tensor, distance: float, offset: float, dtype) -> torch.Tensor:
@@ -103,10 +118,10 @@ def fourier_propagate(
     (broadcasting like ``wavelength_medium``) such as Fresnel's ``1/(jλz)``. ``field=None``: ``factor``
     already holds ``field · factor`` (a caller that multiplied in place, into a buffer it reuses).
     """
-    g = factor if field is None else apply(field, factor)
+    g, factor = (factor, None) if field is None else (field, factor)
     scale = (wavelength_medium * distance)[..., 0, 0]
     u = fourier_window(g, grid, out, scale, transform=transform, offset=offset, algorithm=algorithm, fft_size=fft_size,
-                       cache=cache)
+                       cache=cache, factor=factor)
     post = output_phase(out, wavelength_medium, distance, offset, u.dtype)
     if amplitude is not None:
         post = post * amplitude

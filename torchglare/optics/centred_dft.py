@@ -1,0 +1,103 @@
+"""The matrix zoom DFT on a window centred on the axis: ±ν share their cosines and sines (real GEMMs).
+
+On a window whose frequencies are ``ν_q = (q − m//2)·step`` (no offset), with ``t = |q − m//2|``,
+
+    X(±ν_t) = A_t ∓ j B_t,   A_t = Σ_p x_p cos 2πν_t p,   B_t = Σ_p x_p sin 2πν_t p,
+
+so one axis is one *real* ``(2·(m//2 + 1)) × N`` matrix ``[cos; sin]`` times the real and imaginary planes
+of the field: half the multiply-adds of the complex ``m × N`` matrix, and no complex temporary of the
+full plane (a real aperture times a complex pupil factor becomes two real products with the factor's
+planes: no cast of the aperture to complex). The second axis acts on ``[A; B]`` before they are
+combined (the combination is a row operation and commutes with it), so everything after the first
+GEMM is small. Cosines and sines come from float64 turns reduced exactly
+(:func:`~torchglare.optics.phase.turns`), as in :func:`~torchglare.optics.czt.zoom_dft_matrix`; the
+whole evaluation is a handful of large operations (few parallel regions: what a shared CPU rewards).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .phase import complex_dtype, real_dtype, turns
+
+__all__ = ["centred_zoom_dft2", "centred_dft_matrix"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def centred_dft_matrix(n: int, m: int, step, dtype: torch.dtype, device=None) -> torch.Tensor:
+    """``[cos 2π t·step·p; sin 2π t·step·p]`` for ``t = 0 … m//2`` and ``p = j − n//2``, real ``dtype``
+    (the real dtype of a complex one), phases in float64 reduced exactly.
+
+    Shape:
+        ``(*S, 2·(m//2 + 1), n)``, ``S`` the shape of ``step``.
+    """
+    sp = torch.as_tensor(step, dtype=torch.float64, device=device)[..., None, None]
+    t = torch.arange(m // 2 + 1, device=device, dtype=torch.float64)[:, None]
+    p = torch.arange(n, device=device) - n // 2
+    th = turns(sp * t, p[None, :]) * _TWO_PI
+    rdt = real_dtype(dtype) if dtype.is_complex else dtype
+    return torch.cat([torch.cos(th), torch.sin(th)], dim=-2).to(rdt)
+
+
+def _along_y(x: torch.Tensor, factor: torch.Tensor | None, cs: torch.Tensor, cdt):
+    """``cs @ (x · factor)`` over dim −2 as real and imaginary planes ``(ry, iy)`` (``iy`` ``None`` when zero).
+
+    A real ``x`` is multiplied into the factor's planes (two real products and two real GEMMs, no
+    complex cast of the field); a complex product is contracted through its real view (one GEMM)."""
+    rdt = real_dtype(cdt)
+    if not x.is_complex():
+        x = x.to(rdt)
+        if factor is None:
+            return cs @ x, None
+        factor = factor.to(cdt)
+        return cs @ (x * factor.real), cs @ (x * factor.imag)
+    z = x.to(cdt) if factor is None else x.to(cdt) * factor.to(cdt)
+    n = z.shape[-1]
+    zr = torch.view_as_real(z)
+    y = cs @ zr.reshape(*zr.shape[:-3], zr.shape[-3], 2 * n)
+    y = torch.view_as_complex(y.reshape(*y.shape[:-1], n, 2))
+    return y.real, y.imag
+
+
+def _unfold(u: torch.Tensor, m: int) -> torch.Tensor:
+    """Rows ``[A; B]`` (``2·(m//2 + 1)`` of them, dim −2) → the ``m`` rows ``q``: ``A_t − jB_t`` at
+    ``q = m//2 + t``, ``A_t + jB_t`` at ``q = m//2 − t``."""
+    c = m // 2
+    a, jb = u[..., : c + 1, :], u[..., c + 1 :, :] * 1j
+    up = a[..., : m - c, :] - jb[..., : m - c, :]
+    down = (a[..., 1:, :] + jb[..., 1:, :]).flip(-2)
+    return torch.cat([down, up], dim=-2)
+
+
+def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | None = None,
+                      cache: dict | None = None) -> torch.Tensor:
+    """``X[qy, qx] = Σ x[py, px]·factor[py, px]·e^{−2πj(ν_qy·py + ν_qx·px)}``, ``ν_q = (q − m//2)·step``.
+
+    The separable matrix zoom DFT of :func:`~torchglare.optics.czt.zoom_dft2` for a window centred on
+    the axis (``start = −(m//2)·step``), with half its multiply-adds (module docstring). ``factor``: an
+    optional complex factor multiplied into ``x`` first (the pupil factor; broadcasting against ``x``);
+    ``cache``: a dict in which the ``[cos; sin]`` matrix is kept (keyed by N, m, dtype, device and the
+    shape of ``step``).
+
+    Shape:
+        ``x``: ``(..., N, N)`` real or complex; ``step``: broadcasting against the batch shape. Output
+        ``(..., m, m)``, complex in the precision of ``x`` (complex64 for float32).
+    """
+    n, m = x.shape[-1], int(m)
+    cdt = complex_dtype(x)
+    step_t = torch.as_tensor(step, dtype=torch.float64, device=x.device)
+    key = ("centred", n, m, cdt, x.device, step_t.shape)
+    cs = None if cache is None else cache.get(key)
+    if cs is None:
+        cs = centred_dft_matrix(n, m, step_t, cdt, x.device)
+        if cache is not None:
+            cache[key] = cs
+    ry, iy = _along_y(x, factor, cs, cdt)  # [A; B] along y: (..., 2T_y, N_x)
+    cs_t = cs.transpose(-1, -2)
+    wr = ry @ cs_t  # then along x on those 2T rows (small)
+    wi = torch.zeros_like(wr) if iy is None else iy @ cs_t
+    u = _unfold(torch.complex(wr, wi), m)  # (..., q_y, [A_x; B_x])
+    return _unfold(u.transpose(-1, -2), m).transpose(-1, -2)  # (..., q_y, q_x)
