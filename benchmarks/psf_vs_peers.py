@@ -23,7 +23,8 @@ peer median / torchglare median, same run.
 
     python -m benchmarks.psf_vs_peers [--quick] [--threads 2] [--repeats 7] [--out benchmarks/results]
 
-Needs the peer venvs (``python -m benchmarks.peers.envs``). Writes ``psf_vs_peers.{md,csv,png}``.
+Needs the peer venvs (``python -m benchmarks.peers.envs``). Writes ``psf_vs_peers.{md,csv,png}``
+(``psf_vs_peers_t{T}.*`` for ``--threads T`` other than 2).
 """
 
 from __future__ import annotations
@@ -153,14 +154,17 @@ def ratios(rows) -> list[dict]:
         pry = [r for r in peers if r["library"].startswith("prysm")]
         for case in ("psf cold (factor_cache=False)", "psf warm (factor cache filled)", "PSF module"):
             t = best_torch(rows, case, a)
-            row = dict(a_mm=a, case=case, median_s=t["median_s"], err_ref=t["err_ref"])
+            slow = max((r for r in rows if r["library"] == "torchglare" and r["case"] == case and r["a_mm"] == a),
+                       key=lambda r: r["median_s"])["median_s"]
+            row = dict(a_mm=a, case=case, median_s=t["median_s"], slow_s=slow, err_ref=t["err_ref"])
             if dif:
                 d = min(dif, key=lambda r: r["median_s"])
-                row.update(x_diffractio=d["median_s"] / t["median_s"], diffractio_err=d["err_ref"])
+                row.update(x_diffractio=d["median_s"] / t["median_s"], x_diffractio_slow=d["median_s"] / slow,
+                           diffractio_err=d["err_ref"])
             if pry:
                 p = min(pry, key=lambda r: r["median_s"])
-                row.update(x_prysm=p["median_s"] / t["median_s"], prysm_err=p["err_ref"],
-                           prysm_row=f"{p['dtype']} t{p['threads']}")
+                row.update(x_prysm=p["median_s"] / t["median_s"], x_prysm_slow=p["median_s"] / slow,
+                           prysm_err=p["err_ref"], prysm_row=f"{p['dtype']} t{p['threads']}")
             out.append(row)
     return out
 
@@ -169,9 +173,29 @@ COLS = ["a_mm", "N", "W_mm", "M", "library", "case", "dtype", "threads", "pass_"
         "err_ref", "err_c128", "ref_convergence", "load", "note"]
 
 
+def read_csv(path: Path) -> list[dict]:
+    """The rows of a CSV written by :func:`write`, numbers parsed, empty cells dropped."""
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            row = {}
+            for k, v in r.items():
+                if v == "":
+                    continue
+                if k in ("N", "M", "threads"):
+                    row[k] = int(v)
+                elif k in ("a_mm", "W_mm", "median_s", "min_s", "err_ref", "err_c128", "ref_convergence", "load"):
+                    row[k] = float(v)
+                else:
+                    row[k] = v
+            rows.append(row)
+    return rows
+
+
 def write(rows, out_dir: Path, threads: int) -> str:
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "psf_vs_peers.csv", "w", newline="") as f:
+    stem = "psf_vs_peers" if threads == 2 else f"psf_vs_peers_t{threads}"
+    with open(out_dir / f"{stem}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
@@ -196,17 +220,20 @@ def write(rows, out_dir: Path, threads: int) -> str:
             err = f"{r['err_ref']:.2e}" if "err_ref" in r else "—"
             lines.append(f"| {a:g} | {r['library']} | {r['case']} | {r['dtype']} | {r['threads']} | "
                          f"{r['median_s'] * 1e3:.1f} | {r['min_s'] * 1e3:.1f} | {err} | {r['load']:.1f} |")
-    lines += ["", "Ratios (peer median / torchglare median, same run; prysm: its fastest MDFT row). Goal (issue 13): "
-              "≥ 30× Diffractio and ≥ 3× prysm at lower error.\n",
-              "| a (mm) | torchglare | ms | err | × Diffractio | Diffractio err | × prysm | prysm row | prysm err |",
+    lines += ["", "Ratios (peer median / torchglare median, same run; prysm: its fastest MDFT row; in brackets: against "
+              "torchglare's slower pass). Goal (issue 13): ≥ 30× Diffractio and ≥ 3× prysm at lower error. Errors "
+              "to 6 digits: the CSV.\n",
+              "| a (mm) | torchglare | ms (slower pass) | err | × Diffractio | Diffractio err | × prysm | prysm row | prysm err |",
               "|---|---|---|---|---|---|---|---|---|"]
+    nan = float("nan")
     for r in rat:
-        lines.append(f"| {r['a_mm']:g} | {r['case']} | {r['median_s'] * 1e3:.1f} | {r['err_ref']:.2e} | "
-                     f"{r.get('x_diffractio', float('nan')):.1f} | {r.get('diffractio_err', float('nan')):.2e} | "
-                     f"{r.get('x_prysm', float('nan')):.2f} | {r.get('prysm_row', '')} | {r.get('prysm_err', float('nan')):.2e} |")
+        lines.append(f"| {r['a_mm']:g} | {r['case']} | {r['median_s'] * 1e3:.1f} ({r['slow_s'] * 1e3:.1f}) | "
+                     f"{r['err_ref']:.5e} | {r.get('x_diffractio', nan):.1f} ({r.get('x_diffractio_slow', nan):.1f}) | "
+                     f"{r.get('diffractio_err', nan):.5e} | {r.get('x_prysm', nan):.2f} ({r.get('x_prysm_slow', nan):.2f}) | "
+                     f"{r.get('prysm_row', '')} | {r.get('prysm_err', nan):.2e} |")
     text = "\n".join(lines) + "\n"
-    (out_dir / "psf_vs_peers.md").write_text(text)
-    _plot(rows, out_dir / "psf_vs_peers.png")
+    (out_dir / f"{stem}.md").write_text(text)
+    _plot(rows, out_dir / f"{stem}.png")
     return text
 
 
@@ -223,14 +250,14 @@ def _plot(rows, path: Path) -> None:
         sel += [r for r in rows if r["a_mm"] == a and r["pass_"] == "peer" and "median_s" in r]
         for r in sel:
             mark = "o" if r["library"] == "torchglare" else ("s" if r["library"].startswith("diffractio") else "^")
-            ax.scatter(r["median_s"] * 1e3, r["err_ref"], marker=mark, s=40)
-            ax.annotate(f"{r['library'].split()[0]} {r['case'].split(' (')[0]} {r['dtype'][7:]} t{r['threads']}",
-                        (r["median_s"] * 1e3, r["err_ref"]), fontsize=7, xytext=(4, 2), textcoords="offset points")
+            ax.scatter(r["median_s"] * 1e3, r["err_ref"], marker=mark, s=40,
+                       label=f"{r['library'].split()[0]} {r['case'].split(' (')[0]}, {r['dtype']}, {r['threads']} thr")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("median time per call (ms)")
         ax.set_title(f"a = {a:g} mm, N = {rows[0]['N']}, W = 2.2a")
         ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="center right")
     axes[0].set_ylabel("max |I − I_ref| / max I_ref (Eq. 1 quadrature)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -243,7 +270,12 @@ def main(argv=None) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--out", default=None)
+    p.add_argument("--render", metavar="CSV", help="rewrite the .md and .png from a CSV this script wrote (no timing)")
     args = p.parse_args(argv)
+    if args.render:
+        path = Path(args.render)
+        print(write(read_csv(path), path.parent, args.threads))
+        return
     torch.set_num_threads(args.threads)
     n, m, radii = (256, 33, (1e-3,)) if args.quick else (2048, 129, (1e-3, 3e-3))
     out = Path(args.out) if args.out else Path(__file__).parent / ("results" if not args.quick else "../.cache/bench/quick")
