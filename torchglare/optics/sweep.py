@@ -90,11 +90,15 @@ class PSFSweep:
         self.build = ochoa_pupil_factor if method == "ochoa" else functools.partial(
             fresnel_pupil_factor, cancels=fresnel_cancels(grid, self.f, self.extra))
 
-    def __call__(self, start: int, stop: int) -> torch.Tensor:
+    def __call__(self, start: int, stop: int, binned: bool = True) -> torch.Tensor:
+        """The PSF of wavelengths ``start:stop``; ``binned=False`` gives the sub-samples themselves
+        (``(j − i, M·s, M·s)`` on ``supersampled_window(out, s)``; czt Ochoa/Fresnel only)."""
         if not (0 <= start < stop <= len(self.wavelengths)):
             raise ParameterError(f"wavelength range must satisfy 0 ≤ start < stop ≤ {len(self.wavelengths)}, "
                                  f"got {start}:{stop}")
         if self.fallback:
+            if not binned:
+                raise ParameterError("binned=False needs method 'ochoa' or 'fresnel' with transform 'czt'")
             lam = torch.as_tensor(self.wavelengths[start:stop], dtype=torch.float64, device=self.aperture.device)
             return psf(self.aperture, self.grid, self.out, wavelength=lam, **self.kwargs)
         lam_m = _medium(self.lam[start:stop], self.n, 0)  # (K, 1, 1)
@@ -120,4 +124,5 @@ class PSFSweep:
             amplitude = -1j / (lam_m * self.f).to(torch.float32 if self.cdt == torch.complex64 else torch.float64)
         u = fourier_propagate(None, g, self.grid, self.fine, wavelength_medium=lam_m, distance=self.f, transform="czt",
                               offset=self.offset, algorithm="auto", fft_size=None, amplitude=amplitude)
-        return _bin(u.real.square() + u.imag.square(), self.out.size, self.s)
+        irradiance = u.real.square().add_(u.imag.square())
+        return _bin(irradiance, self.out.size, self.s) if binned else irradiance

@@ -15,6 +15,7 @@ from ..errors import ParameterError, ShapeError
 from ..optics.grid import Grid
 from ..optics.power import retinal_power
 from ..optics.sweep import PSFSweep
+from .anchors import ANCHOR_WAVES, SCALED_METHODS, scaled_accumulate
 from .wavelength_step import needle_wavelengths
 from .spectrum import quadrature_weights, spectral_power, wavelength_samples
 
@@ -145,6 +146,7 @@ def spectral_psf(
     device=None,
     dtype: torch.dtype | None = None,
     check_sampling: str = "warn",
+    anchor_waves: float | None = ANCHOR_WAVES,
 ) -> SpectralPSF:
     """Spectral glare PSF of a source seen through ``aperture``, as energy-normalised L, M, S and rod kernels.
 
@@ -176,6 +178,9 @@ def spectral_psf(
         progress: show a tqdm bar (default: when more than one chunk is computed).
         cache: ``True`` (default folder, see :mod:`torchglare.cache`), a folder, or ``False``.
         device, dtype: where and in which real precision to compute (default: the aperture's).
+        anchor_waves: spectral scaling (:mod:`torchglare.spectral.anchors`): propagate only at anchor
+            wavelengths and rescale each to the wavelengths whose residual lens phase is within this many
+            waves of it (czt Ochoa/Fresnel); ``None``: one propagation per wavelength (the exact path).
 
     Returns:
         :class:`SpectralPSF` with ``.lms`` ``(3, M, M)``, ``.rod`` ``(1, M, M)`` and ``.outside`` ``(4,)``;
@@ -215,7 +220,7 @@ def spectral_psf(
             "spectral_psf", version=_VERSION, aperture=eye_key or mask, grid=grid, out=out,
             wavelengths=wl.tolist(), weights=weights.ravel().tolist(), focal_length=f, refractive_index=n,
             method=method, transform=transform, supersample=int(supersample), lens=lens,
-            dtype=str(mask.dtype),
+            dtype=str(mask.dtype), **({} if anchor_waves is None else {"anchor_waves": float(anchor_waves)}),
         )
         hit = _cache.load(folder, key)
         if hit is not None:
@@ -236,14 +241,20 @@ def spectral_psf(
     blind = ~(w > 0).any(axis=1)
     w[blind] = power * dlam
     w = torch.as_tensor(w, dtype=torch.float64, device=dev)
-    # arguments, support and sampling are checked once here; the loop below reads no device value
-    sweep = PSFSweep(mask, grid, out, wl, focal_length=f, refractive_index=n, method=method, transform=transform,
-                     supersample=supersample, lens=lens, check_sampling=check_sampling)
-    bar = tqdm(total=len(wl), desc="spectral PSF", unit="λ", disable=(len(chunks) < 2) if progress is None else not progress)
-    acc = _accumulate(sweep, w, chunks, m, bar)
-    bar.close()
     total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=dev),
                           distance=f, refractive_index=n, method=method)  # (K,)
+    bar = tqdm(total=len(wl), desc="spectral PSF", unit="λ", disable=(len(chunks) < 2) if progress is None else not progress)
+    scaled = anchor_waves is not None and method in SCALED_METHODS and transform == "czt"
+    if scaled:
+        acc, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample, tolerance=float(anchor_waves),
+                                         bar=bar, focal_length=f, refractive_index=n, method=method, lens=lens,
+                                         check_sampling=check_sampling)
+    else:
+        # arguments, support and sampling are checked once here; the loop below reads no device value
+        sweep = PSFSweep(mask, grid, out, wl, focal_length=f, refractive_index=n, method=method, transform=transform,
+                         supersample=supersample, lens=lens, check_sampling=check_sampling)
+        acc, anchors = _accumulate(sweep, w, chunks, m, bar), len(wl)
+    bar.close()
     channel_power = (w * total[None, :]).sum(dim=1)  # (5,)
     kernels = acc * out.spacing**2 / channel_power[:, None, None]
     outside = 1.0 - kernels[:4].sum(dim=(-2, -1))
@@ -255,7 +266,8 @@ def spectral_psf(
         wavelengths=torch.as_tensor(wl), weights=torch.as_tensor(weights), photopic=y / radiant, scotopic=ys / radiant,
         info={"method": method, "transform": transform, "grid": [grid.size, grid.width], "supersample": int(supersample),
               "lens": lens, "channels": list(CHANNELS), "wavelength_count": int(len(wl)), "cache_key": key or "",
-              "focal_length": f, "refractive_index": n, "radiant": radiant},
+              "focal_length": f, "refractive_index": n, "radiant": radiant,
+              "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0},
     )
     if folder is not None:
         _cache.store(folder, key, result._entry())
