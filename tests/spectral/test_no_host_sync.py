@@ -52,10 +52,10 @@ def test_spectral_psf_loop_reads_nothing_back(monkeypatch, method, supersample):
     grid, out = optics.Grid(128, 3.0e-3), optics.Grid(15, 30e-6)
     eye = Eye(1e-3)
     got = spectral_psf(eye, grid, out=out, wavelengths=[450e-9, 550e-9, 650e-9], chunk_size=2, method=method,
-                       supersample=supersample, cache=False, check_sampling="ignore")
+                       supersample=supersample, cache=False, check_sampling="ignore", anchor_waves=None)
     assert len(calls) == 1
     # and it is the same kernel as one plain psf call per wavelength gives
     monkeypatch.setattr(spectral_module, "_accumulate", inner)
     ref = spectral_psf(eye, grid, out=out, wavelengths=[450e-9, 550e-9, 650e-9], chunk_size=1, method=method,
-                       supersample=supersample, cache=False, check_sampling="ignore")
+                       supersample=supersample, cache=False, check_sampling="ignore", anchor_waves=None)
     torch.testing.assert_close(got.lms, ref.lms, rtol=1e-6, atol=1e-9)

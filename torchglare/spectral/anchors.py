@@ -10,8 +10,9 @@ the phase of ``W`` at the pupil grid's edge is within ``tolerance`` waves of the
 ``|λa/λ − 1| ≤`` :data:`MAX_SCALE`).
 
 Each wavelength's pixel is the anchor's irradiance integrated over that pixel scaled by ``λa/λ``,
-read from the summed-area table of the anchor's sub-samples (linear between sub-sample edges, i.e. each
-sub-sample is its cell's mean, as the binning of the exact path assumes), times the ratio of the two
+read from the summed-area table of the anchor's sub-samples (the table's entries at the sub-sample
+edges are exact, as the binning of the exact path takes them; between them it is read by cubic
+convolution), times the ratio of the two
 wavelengths' retinal power, so every wavelength's light is the exact one. The anchor's window is padded
 by what the largest scale needs. At ``λ = λa`` the result is the exact path's binning.
 """
@@ -76,28 +77,38 @@ def anchor_groups(wavelengths, residual: float, refractive_index: float, toleran
 
 
 def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device):
-    """Summed-area-table positions of each wavelength's scaled pixel edges: ``(K, M+1)`` lower index and fraction."""
+    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices and weights.
+
+    The table is read between its entries by cubic convolution (Keys, a = −½; exact for cubics, so the
+    sub-samples are integrated as a smooth curve, not as steps); taps beyond the table repeat its ends.
+    """
     last = padded * s
     e = np.arange(m + 1, dtype=np.float64) - m // 2 - 0.5  # pixel edges, in pixels from the axis
-    t = np.clip((sigma[:, None] * e[None, :] + padded // 2 + 0.5) * s, 0.0, last)  # in sub-samples from the first edge
-    lo = np.minimum(np.floor(t), last - 1)
-    return (torch.as_tensor(lo, dtype=torch.int64, device=device),
-            torch.as_tensor(t - lo, dtype=torch.float64, device=device))
+    x = np.clip((sigma[:, None] * e[None, :] + padded // 2 + 0.5) * s, 0.0, last)  # in sub-samples from the first edge
+    lo = np.minimum(np.floor(x), last - 1)
+    t = x - lo
+    weights = np.stack([((-0.5 * t + 1.0) * t - 0.5) * t, (1.5 * t - 2.5) * t * t + 1.0,
+                        ((-1.5 * t + 2.0) * t + 0.5) * t, (0.5 * t - 0.5) * t * t], axis=1)
+    taps = np.clip(lo[:, None, :] + np.arange(-1, 3)[None, :, None], 0, last)
+    return (torch.as_tensor(taps, dtype=torch.int64, device=device),
+            torch.as_tensor(weights, dtype=torch.float64, device=device))
 
 
-def _lerp_select(table: torch.Tensor, dim: int, lo: torch.Tensor, frac: torch.Tensor, work: dict, name: str) -> torch.Tensor:
-    """``table`` read at fractional indices ``lo + frac`` along ``dim`` (linear), into reused buffers."""
+def _cubic_select(table: torch.Tensor, dim: int, taps: torch.Tensor, weights: torch.Tensor, work: dict,
+                  name: str) -> torch.Tensor:
+    """``table`` read at the points whose taps and weights are ``(4, P)`` along ``dim``, into reused buffers."""
     shape = list(table.shape)
-    shape[dim] = lo.numel()
-    a = work.get(name + "a")
-    if a is None or list(a.shape) != shape:
-        a = work[name + "a"] = table.new_empty(shape)
-        work[name + "b"] = table.new_empty(shape)
-    b = work[name + "b"]
-    torch.index_select(table, dim, lo, out=a)
-    torch.index_select(table, dim, lo + 1, out=b)
-    weight = frac if dim == table.ndim - 1 else frac[:, None]
-    return a.lerp_(b, weight)
+    shape[dim] = taps.shape[-1]
+    res = work.get(name)
+    if res is None or list(res.shape) != shape:
+        res = work[name] = table.new_empty(shape)
+        work[name + "tap"] = table.new_empty(shape)
+    tap = work[name + "tap"]
+    res.zero_()
+    for d in range(4):
+        torch.index_select(table, dim, taps[d], out=tap)
+        res.addcmul_(tap, weights[d] if dim == table.ndim - 1 else weights[d][:, None])
+    return res
 
 
 def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray, w: torch.Tensor, total: torch.Tensor,
@@ -128,21 +139,27 @@ def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray,
     anchor_t = torch.as_tensor(anchor_of, device=dev)
     coef = w * (total / total[anchor_t])[None, :] / (s * s)  # each wavelength's own power; sub-sample sums → means
     acc = torch.zeros(w.shape[0], m, m, dtype=torch.float64, device=dev)
-    table = torch.zeros(padded * s + 1, padded * s + 1, dtype=torch.float64, device=dev)
+    _scaled_loop(sweep, groups, lo, frac, coef, acc, padded * s + 1, bar)
+    return acc, len(groups)
+
+
+def _scaled_loop(sweep: PSFSweep, groups, lo: torch.Tensor, frac: torch.Tensor, coef: torch.Tensor, acc: torch.Tensor,
+                 side: int, bar) -> None:
+    """Adds every wavelength's rescaled anchor into ``acc`` ``(C, M, M)``; queues device work only (no host read)."""
+    m = acc.shape[-1]
+    table = torch.zeros(side, side, dtype=torch.float64, device=acc.device)  # the summed-area table, reused
     work: dict = {}
+    box = acc.new_empty(m, m)
     for g, (members, _) in enumerate(groups):
         fine = sweep(g, g + 1, binned=False)[0]
         table[1:, 1:].copy_(fine)
         del fine
         table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
         for k in members.tolist():
-            cols = _lerp_select(table, 1, lo[k], frac[k], work, "x")  # (L, M+1)
-            c = _lerp_select(cols, 0, lo[k], frac[k], work, "y")  # (M+1, M+1)
-            box = work.get("box")
-            if box is None:
-                box = work["box"] = c.new_empty(m, m)
-            torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1])
+            cols = _cubic_select(table, 1, lo[k], frac[k], work, "x")  # (L, M+1)
+            c = _cubic_select(cols, 0, lo[k], frac[k], work, "y")  # (M+1, M+1)
+            # the cubic may undershoot by rounding where the table is flat: no negative irradiance
+            torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
             acc.addcmul_(coef[:, k, None, None], box[None])
         if bar is not None:
             bar.update(len(members))
-    return acc, len(groups)

@@ -1,0 +1,138 @@
+"""Spectral scaling (spectral_psf's anchor_waves): anchors, grouping, and the kernels against the exact path."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from torchglare import optics
+from torchglare.eye import Eye
+from torchglare.spectral import anchors, spectral_psf
+
+from .test_no_host_sync import NoHostReads
+
+
+def _l1(got, ref):
+    g, r = got.kernels.double(), ref.kernels.double()
+    return ((g - r).abs().sum(dim=(-2, -1)) / r.sum(dim=(-2, -1))).max().item()
+
+
+@pytest.fixture(scope="module")
+def case():
+    """A 3 mm eye at the display's pitch, supersampled by the band-limited rule (8 at 380 nm)."""
+    eye = Eye(3e-3)
+    grid, out = optics.Grid(384, 6.6e-3), optics.Grid(25, 25 * 6.49e-6)
+    kw = dict(out=out, wavelengths=np.linspace(380e-9, 780e-9, 41), supersample=8, cache=False,
+              check_sampling="ignore", progress=False)
+    return eye, grid, kw
+
+
+def test_residual_path_is_the_lens_left_over():
+    grid = optics.Grid(64, 6e-3)
+    f = 20e-3
+    assert anchors.residual_path("fresnel", grid, f, "thin") == 0.0  # the thin lens cancels Fresnel's chirp
+    s = (3e-3) ** 2
+    # Ochoa's r − z = √(s + f²) − f against −s/(2f): ≈ −s²/(8f³), largest at the grid's half-width
+    exact = s / (math.sqrt(s + f * f) + f) - s / (2 * f)
+    assert anchors.residual_path("ochoa", grid, f, "thin") == pytest.approx(abs(exact), rel=1e-9)
+    assert abs(exact) == pytest.approx(s**2 / (8 * f**3), rel=0.02)
+
+
+def test_groups_cover_every_wavelength_once_within_tolerance():
+    wl = np.random.default_rng(0).permutation(np.linspace(380e-9, 780e-9, 161))  # any order
+    residual, n, tol = 1.3e-6, 1.4, 0.05
+    groups = anchors.anchor_groups(wl, residual, n, tol)
+    members = np.concatenate([g for g, _ in groups])
+    assert sorted(members.tolist()) == list(range(len(wl)))
+    for g, a in groups:
+        assert a in g
+        waves = residual * n / wl
+        assert np.all(np.abs(waves[g] - waves[a]) <= tol + 1e-12)
+        assert np.all(np.abs(wl[a] / wl[g] - 1) <= anchors.MAX_SCALE + 1e-12)
+    # a finer tolerance needs more anchors; no residual leaves only the scale bound
+    assert len(anchors.anchor_groups(wl, residual, n, tol / 4)) > len(groups)
+    free = anchors.anchor_groups(wl, 0.0, n, tol)
+    assert 5 <= len(free) <= 10  # ln(780/380) over steps of up to 2·ln(1.05)
+
+
+def test_one_wavelength_per_anchor_is_the_exact_path(case):
+    eye, grid, kw = case
+    ref = spectral_psf(eye, grid, anchor_waves=None, **kw)
+    got = spectral_psf(eye, grid, anchor_waves=1e-12, **kw)
+    assert got.info["propagations"] == 41 and ref.info["propagations"] == 41
+    torch.testing.assert_close(got.kernels, ref.kernels, rtol=1e-5, atol=1e-9)
+    torch.testing.assert_close(got.outside, ref.outside, rtol=0, atol=1e-6)
+
+
+def test_fresnel_scales_exactly_so_only_the_resampling_differs(case):
+    eye, grid, kw = case
+    ref = spectral_psf(eye, grid, method="fresnel", anchor_waves=None, **kw)
+    got = spectral_psf(eye, grid, method="fresnel", **kw)
+    assert got.info["propagations"] <= 10  # only the ±5 % scale bound splits the groups
+    assert _l1(got, ref) < 0.01
+    torch.testing.assert_close(got.outside, ref.outside, rtol=0, atol=2e-3)
+
+
+@pytest.mark.parametrize("tol,bound", [(anchors.ANCHOR_WAVES, 0.004), (0.2, 0.015)])
+def test_ochoa_scaled_kernels_match_the_exact_path(case, tol, bound):
+    eye, grid, kw = case
+    ref = spectral_psf(eye, grid, anchor_waves=None, **kw)
+    got = spectral_psf(eye, grid, anchor_waves=tol, **kw)
+    assert got.info["propagations"] < 41
+    assert _l1(got, ref) < bound
+    # every wavelength's light is its own: the kernels sum with `outside` to 1, and `outside` is the exact one
+    torch.testing.assert_close(got.kernels.double().sum(dim=(-2, -1)) + got.outside.double(),
+                               torch.ones(4, dtype=torch.float64), rtol=0, atol=1e-5)
+    torch.testing.assert_close(got.outside, ref.outside, rtol=0, atol=2e-3)
+
+
+@pytest.mark.parametrize("pair", [(540e-9, 565e-9), (565e-9, 540e-9)])
+def test_one_rescaled_wavelength_is_its_exact_psf(pair, monkeypatch):
+    """A wavelength served by another's anchor (weights on it alone) against its own propagation (Fresnel at
+    the focus: exact scaling), and the same with the scale inverted (λ/λa), which the comparison must catch.
+    Sub-samples at twice the band-limited rule (3 here) resolve one wavelength's pattern; at the rule itself a
+    single wavelength is off by a few per cent and only the sum over the spectrum converges (tests above)."""
+    eye = Eye(3e-3)
+    grid, out = optics.Grid(384, 6.6e-3), optics.Grid(41, 41 * 2.08e-6)
+    mask = eye.aperture(grid)
+    wl = np.sort(np.array(pair))
+    served = int(np.argmin(np.abs(wl - pair[1])))
+    w = torch.zeros(1, 2, dtype=torch.float64)
+    w[0, served] = 1.0
+    total = torch.ones(2, dtype=torch.float64)
+    kw = dict(supersample=8, tolerance=1.0, focal_length=20e-3, refractive_index=1.4, method="fresnel", check_sampling="ignore")
+    monkeypatch.setattr(anchors, "anchor_groups", lambda *a, **k: [(np.array([0, 1]), 1 - served)])
+    got, count = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
+    assert count == 1
+    sweep = optics.PSFSweep(mask, grid, out, wl, supersample=8, method="fresnel", check_sampling="ignore")
+    ref = sweep(served, served + 1)[0].double()
+    err = ((got[0] - ref).abs().sum() / ref.sum()).item()
+    assert err < 0.01
+    inner = anchors._edge_indices
+    monkeypatch.setattr(anchors, "_edge_indices", lambda sigma, *a: inner(1.0 / sigma, *a))
+    wrong, _ = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
+    assert ((wrong[0] - ref).abs().sum() / ref.sum()).item() > 5 * err
+
+
+def test_scaled_loop_reads_nothing_back(case, monkeypatch):
+    eye, grid, kw = case
+    calls = []
+    inner = anchors._scaled_loop
+
+    def guarded(*args, **kwargs):
+        with NoHostReads():
+            inner(*args, **kwargs)
+        calls.append(1)
+
+    monkeypatch.setattr(anchors, "_scaled_loop", guarded)
+    spectral_psf(eye, grid, **kw)
+    assert calls == [1]
+
+
+def test_rs_and_fft_fall_back_to_the_exact_path():
+    grid, out = optics.Grid(64, 3e-3), optics.Grid(9, 20e-6)
+    mask = optics.circular_aperture(grid, 1e-3)
+    got = spectral_psf(mask, grid, out=out, wavelengths=[500e-9, 510e-9], transform="fft", cache=False,
+                       check_sampling="ignore")
+    assert got.info["propagations"] == 2 and got.info["anchor_waves"] == 0.0
