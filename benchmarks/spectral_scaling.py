@@ -61,8 +61,8 @@ def run(quick: bool) -> list[dict]:
     k = 101 if quick else 401
     wl = np.linspace(380e-9, 780e-9, k)
     cases = [  # (pupil radius, pupil grid N, window M, pitch, supersample, what)
-        (3e-3, 512 if quick else 2048, 41 if quick else 101, 6.49e-6, 8, "display 6.49 µm"),
-        (3e-3, 512 if quick else 2048, 41 if quick else 101, 2.08e-6, 3, "fovea 2.08 µm"),
+        (3e-3, 512 if quick else 1536, 41 if quick else 101, 6.49e-6, 8, "display 6.49 µm"),
+        (3e-3, 512 if quick else 1536, 41 if quick else 101, 2.08e-6, 3, "fovea 2.08 µm"),
     ]
     if not quick:
         cases.append((1.5e-3, 1024, 101, 6.49e-6, 4, "display 6.49 µm"))

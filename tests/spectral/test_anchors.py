@@ -103,7 +103,7 @@ def test_one_rescaled_wavelength_is_its_exact_psf(pair, monkeypatch):
     total = torch.ones(2, dtype=torch.float64)
     kw = dict(supersample=8, tolerance=1.0, focal_length=20e-3, refractive_index=1.4, method="fresnel", check_sampling="ignore")
     monkeypatch.setattr(anchors, "anchor_groups", lambda *a, **k: [(np.array([0, 1]), 1 - served)])
-    got, count = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
+    (got,), count = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
     assert count == 1
     sweep = optics.PSFSweep(mask, grid, out, wl, supersample=8, method="fresnel", check_sampling="ignore")
     ref = sweep(served, served + 1)[0].double()
@@ -111,7 +111,7 @@ def test_one_rescaled_wavelength_is_its_exact_psf(pair, monkeypatch):
     assert err < 0.01
     inner = anchors._edge_indices
     monkeypatch.setattr(anchors, "_edge_indices", lambda sigma, *a: inner(1.0 / sigma, *a))
-    wrong, _ = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
+    (wrong,), _ = anchors.scaled_accumulate(mask, grid, out, wl, w, total, **kw)
     assert ((wrong[0] - ref).abs().sum() / ref.sum()).item() > 5 * err
 
 
@@ -136,3 +136,19 @@ def test_rs_and_fft_fall_back_to_the_exact_path():
     got = spectral_psf(mask, grid, out=out, wavelengths=[500e-9, 510e-9], transform="fft", cache=False,
                        check_sampling="ignore")
     assert got.info["propagations"] == 2 and got.info["anchor_waves"] == 0.0
+
+
+def test_a_second_window_shares_the_anchors_and_matches_its_own_exact_psf(case):
+    """The fovea's finer window read from the display window's anchors against its own exact propagation."""
+    eye, grid, kw = case
+    fovea = optics.Grid(41, 41 * 2.08e-6)
+    display, shared = spectral_psf(eye, grid, also=((fovea, 3),), **kw)
+    alone = spectral_psf(eye, grid, **kw)
+    torch.testing.assert_close(display.kernels, alone.kernels, rtol=1e-4, atol=1e-7)  # the padding changes nothing
+    assert shared.out == fovea and shared.info["propagations"] == display.info["propagations"]
+    exact = spectral_psf(eye, grid, **dict(kw, out=fovea, supersample=3), anchor_waves=None)
+    assert _l1(shared, exact) < 0.01
+    torch.testing.assert_close(shared.outside, exact.outside, rtol=0, atol=2e-3)
+    # without spectral scaling each window is propagated with its own supersampling: the exact kernels
+    _, own = spectral_psf(eye, grid, also=((fovea, 3),), **kw, anchor_waves=None)
+    torch.testing.assert_close(own.kernels, exact.kernels, rtol=1e-5, atol=1e-9)

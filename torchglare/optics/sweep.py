@@ -16,7 +16,7 @@ import torch
 
 from ..errors import ParameterError
 from .factor_cache import resolve_factor_cache
-from .fourier import fourier_propagate
+from .fourier import fourier_window
 from .fresnel import fresnel_cancels, fresnel_pupil_factor
 from .grid import Grid, _buffer
 from .lens import lens_path
@@ -119,10 +119,10 @@ class PSFSweep:
                 g = torch.mul(self.field, g.reshape(-1, 1, 1), out=_buffer(self.work, "product", (k, n, n), self.cdt, dev))
             else:
                 g.mul_(self.field)
-        amplitude = None
-        if self.method == "fresnel":
-            amplitude = -1j / (lam_m * self.f).to(torch.float32 if self.cdt == torch.complex64 else torch.float64)
-        u = fourier_propagate(None, g, self.grid, self.fine, wavelength_medium=lam_m, distance=self.f, transform="czt",
-                              offset=self.offset, algorithm="auto", fft_size=None, amplitude=amplitude)
+        # |U|² only: the output-plane phase e^{jkρ²/(2z)} of fourier_propagate has modulus 1 and is not formed
+        u = fourier_window(g, self.grid, self.fine, (lam_m * self.f)[..., 0, 0], transform="czt", offset=self.offset,
+                           algorithm="auto", fft_size=None)
         irradiance = u.real.square().add_(u.imag.square())
+        if self.method == "fresnel":  # Fresnel's amplitude 1/(jλz)
+            irradiance.mul_((lam_m * self.f).square().reciprocal().to(irradiance.dtype))
         return _bin(irradiance, self.out.size, self.s) if binned else irradiance

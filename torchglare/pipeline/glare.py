@@ -309,16 +309,20 @@ class Glare(nn.Module):
         if self._psf is None or self._psf_key != key:
             kw = dict(wavelengths=list(plan.wavelengths), spectrum=self.spectrum, method=self.method,
                       transform=self.transform, cache=self.cache, progress=self.progress, check_sampling="ignore")
-            psf = spectral_psf(plan.eye, plan.grid, out=plan.out, supersample=plan.supersample, **kw)
-            if plan.tail is not None:
-                psf = extend_psf(psf, plan.eye, plan.tail.size)
             fovea = foveal_pitch(plan.eye.focal_length, plan.eye.refractive_index)
+            also = ()
             if self.depiction == "fovea" and plan.pixel_pitch > 1.05 * fovea:
-                # the same number of pixels at the fovea's pitch: a smaller window, which the plan's pupil
-                # grid and wavelengths already sample (its needles move less per step than the display's)
+                # the same number of pixels at the fovea's pitch: a smaller window, which the plan's pupil grid and
+                # wavelengths already sample (its needles move less per step than the display's); with spectral
+                # scaling it is read from the display window's anchor propagations
                 lam_min = plan.wavelengths[0] / plan.eye.refractive_index
                 s = min(16, band_limited_supersample(fovea, plan.eye.pupil_radius, lam_min, plan.eye.focal_length))
-                foveal = spectral_psf(plan.eye, plan.grid, out=Grid(plan.out.size, plan.out.size * fovea), supersample=s, **kw)
+                also = ((Grid(plan.out.size, plan.out.size * fovea), s),)
+            got = spectral_psf(plan.eye, plan.grid, out=plan.out, supersample=plan.supersample, also=also, **kw)
+            psf, foveal = got if also else (got, None)
+            if plan.tail is not None:
+                psf = extend_psf(psf, plan.eye, plan.tail.size)
+            if foveal is not None:
                 psf = depict_psf(psf, foveal)
             self._psf, self._psf_key = psf, key
         return self._psf.to(device)

@@ -6,7 +6,7 @@ scaled copy of itself, ``I_λ(x) = (λa/λ)² I_λa(x·λa/λ)``: the zoom DFT's
 leaves uncancelled, ``W(s) = path(s) + lens(s)`` (Ochoa's ``r_n − z`` against the thin lens's
 ``−s/(2f)`` leaves ``≈ −s²/(8f³)``), whose phase ``k·W`` goes as 1/λ; the obliquity ``1/r_n − jk``
 departs from ``−jk`` by ``1/(k r_n) ≈ 10⁻⁵``. So the wavelengths are grouped such that, within a group,
-the phase of ``W`` at the pupil grid's edge is within ``tolerance`` waves of the anchor's (and
+the phase of ``W`` at the mask's outermost open sample is within ``tolerance`` waves of the anchor's (and
 ``|λa/λ − 1| ≤`` :data:`MAX_SCALE`).
 
 Each wavelength's pixel is the anchor's irradiance integrated over that pixel scaled by ``λa/λ``,
@@ -29,7 +29,7 @@ from ..optics.lens import lens_path
 from ..optics.ochoa import ochoa_path
 from ..optics.sweep import PSFSweep
 
-__all__ = ["ANCHOR_WAVES", "MAX_SCALE", "residual_path", "anchor_groups", "scaled_accumulate"]
+__all__ = ["ANCHOR_WAVES", "MAX_SCALE", "support_radius", "residual_path", "anchor_groups", "scaled_accumulate"]
 
 ANCHOR_WAVES = 0.05
 """Default tolerance (waves) on the λ-dependent residual phase within one anchor group
@@ -41,9 +41,19 @@ MAX_SCALE = 0.05
 SCALED_METHODS = ("ochoa", "fresnel")
 
 
-def residual_path(method: str, grid: Grid, focal_length: float, lens: str = "thin") -> float:
-    """Largest ``|path(s) + lens(s)|`` (metres) over ``s ≤ (grid.width/2)²``: the lens's uncancelled path."""
-    s = torch.linspace(0.0, (grid.width / 2) ** 2, 1025, dtype=torch.float64)
+def support_radius(mask: torch.Tensor, grid: Grid) -> float:
+    """Distance (m) from the axis to the farthest sample of ``mask`` that lets light through (one host read)."""
+    x = grid.coords(dtype=torch.float64, device=mask.device)
+    r2 = x[:, None] ** 2 + x[None, :] ** 2
+    on = mask != 0
+    return math.sqrt(float(r2[on].max())) if bool(on.any()) else 0.0
+
+
+def residual_path(method: str, grid: Grid, focal_length: float, lens: str = "thin", radius: float | None = None) -> float:
+    """Largest ``|path(s) + lens(s)|`` (metres) over ``s ≤ radius²`` (default the grid's half-width): the
+    lens's uncancelled path."""
+    reach = grid.width / 2 if radius is None else radius
+    s = torch.linspace(0.0, reach**2, 1025, dtype=torch.float64)
     path = ochoa_path(s, focal_length) if method == "ochoa" else s / (2.0 * focal_length)
     return float((path + lens_path(s, focal_length, lens)).abs().max())
 
@@ -76,15 +86,16 @@ def anchor_groups(wavelengths, residual: float, refractive_index: float, toleran
     return groups
 
 
-def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device):
+def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch: float = 1.0):
     """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices and weights.
 
-    The table is read between its entries by cubic convolution (Keys, a = −½; exact for cubics, so the
-    sub-samples are integrated as a smooth curve, not as steps); taps beyond the table repeat its ends.
+    ``pitch``: the window's pixel pitch in pixels of the anchor's (padded) window. The table is read between
+    its entries by cubic convolution (Keys, a = −½; exact for cubics, so the sub-samples are integrated as a
+    smooth curve, not as steps); taps beyond the table repeat its ends.
     """
     last = padded * s
     e = np.arange(m + 1, dtype=np.float64) - m // 2 - 0.5  # pixel edges, in pixels from the axis
-    x = np.clip((sigma[:, None] * e[None, :] + padded // 2 + 0.5) * s, 0.0, last)  # in sub-samples from the first edge
+    x = np.clip((sigma[:, None] * e[None, :] * pitch + padded // 2 + 0.5) * s, 0.0, last)  # in sub-samples from the first edge
     lo = np.minimum(np.floor(x), last - 1)
     t = x - lo
     weights = np.stack([((-0.5 * t + 1.0) * t - 0.5) * t, (1.5 * t - 2.5) * t * t + 1.0,
@@ -112,54 +123,60 @@ def _cubic_select(table: torch.Tensor, dim: int, taps: torch.Tensor, weights: to
 
 
 def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray, w: torch.Tensor, total: torch.Tensor,
-                      *, supersample: int, tolerance: float, bar=None, **sweep_kwargs) -> tuple[torch.Tensor, int]:
+                      *, supersample: int, tolerance: float, bar=None, also=(), **sweep_kwargs) -> tuple[list, int]:
     """``Σ_k w[:, k] · I_k`` as :func:`~torchglare.spectral.psf._accumulate` gives it, from anchor propagations.
 
     Args:
         w: ``(C, K)`` float64 weights on the device; total: ``(K,)`` each wavelength's retinal power.
+        also: further windows (any pitch) read from the same anchors: the anchors' window is padded to hold them.
         sweep_kwargs: ``focal_length``, ``refractive_index``, ``method``, ``lens``, ``check_sampling``
             (as for :class:`~torchglare.optics.PSFSweep`, transform ``"czt"``).
 
     Returns:
-        ``(C, M, M)`` float64 and the number of anchors propagated. No device value is read back.
+        ``[(C, M, M) float64 for out, then one per window of also]`` and the number of anchors propagated.
+        No device value is read back in the loop.
     """
     f, n = sweep_kwargs["focal_length"], sweep_kwargs["refractive_index"]
-    residual = residual_path(sweep_kwargs["method"], grid, f, sweep_kwargs.get("lens", "thin"))
+    residual = residual_path(sweep_kwargs["method"], grid, f, sweep_kwargs.get("lens", "thin"), support_radius(mask, grid))
     groups = anchor_groups(wl, residual, n, tolerance)
     anchor_of = np.empty(len(wl), dtype=np.int64)
     for members, a in groups:
         anchor_of[members] = a
     sigma = wl[anchor_of] / wl
-    m, s, dev = out.size, int(supersample), w.device
-    pad = int(math.ceil(max(0.0, float(sigma.max()) - 1.0) * (m / 2 + 1))) + (1 if sigma.max() > 1 else 0)
-    padded = m + 2 * pad
-    sweep = PSFSweep(mask, grid, Grid(padded, padded * out.spacing), wl[[a for _, a in groups]], supersample=s,
+    windows = [out, *also]
+    s, dev, p = int(supersample), w.device, out.spacing
+    # the anchors' window holds every window's pixels at the largest scale, with a pixel to spare
+    reach = max(max(1.0, float(sigma.max())) * (g.size / 2 + 1) * g.spacing / p for g in windows)
+    pad = max(0, int(math.ceil(reach - out.size / 2)) + (1 if sigma.max() > 1 or len(windows) > 1 else 0))
+    padded = out.size + 2 * pad
+    sweep = PSFSweep(mask, grid, Grid(padded, padded * p), wl[[a for _, a in groups]], supersample=s,
                      transform="czt", **sweep_kwargs)
-    lo, frac = _edge_indices(sigma, m, padded, s, dev)
+    taps = [_edge_indices(sigma, g.size, padded, s, dev, g.spacing / p) for g in windows]
     anchor_t = torch.as_tensor(anchor_of, device=dev)
-    coef = w * (total / total[anchor_t])[None, :] / (s * s)  # each wavelength's own power; sub-sample sums → means
-    acc = torch.zeros(w.shape[0], m, m, dtype=torch.float64, device=dev)
-    _scaled_loop(sweep, groups, lo, frac, coef, acc, padded * s + 1, bar)
-    return acc, len(groups)
+    coef = w * (total / total[anchor_t])[None, :]  # each wavelength's own power
+    accs = [torch.zeros(w.shape[0], g.size, g.size, dtype=torch.float64, device=dev) for g in windows]
+    # table sums of sub-samples → mean irradiance over each window's pixel (area (pitch·s)² sub-samples)
+    norms = [1.0 / (s * g.spacing / p) ** 2 for g in windows]
+    _scaled_loop(sweep, groups, taps, coef, accs, norms, padded * s + 1, bar)
+    return accs, len(groups)
 
 
-def _scaled_loop(sweep: PSFSweep, groups, lo: torch.Tensor, frac: torch.Tensor, coef: torch.Tensor, acc: torch.Tensor,
-                 side: int, bar) -> None:
-    """Adds every wavelength's rescaled anchor into ``acc`` ``(C, M, M)``; queues device work only (no host read)."""
-    m = acc.shape[-1]
-    table = torch.zeros(side, side, dtype=torch.float64, device=acc.device)  # the summed-area table, reused
+def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: list, norms: list, side: int, bar) -> None:
+    """Adds every wavelength's rescaled anchor into each ``accs[i]`` ``(C, M_i, M_i)``; queues device work only."""
+    table = torch.zeros(side, side, dtype=torch.float64, device=coef.device)  # the summed-area table, reused
     work: dict = {}
-    box = acc.new_empty(m, m)
+    boxes = [acc.new_empty(acc.shape[-2:]) for acc in accs]
     for g, (members, _) in enumerate(groups):
         fine = sweep(g, g + 1, binned=False)[0]
         table[1:, 1:].copy_(fine)
         del fine
         table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
         for k in members.tolist():
-            cols = _cubic_select(table, 1, lo[k], frac[k], work, "x")  # (L, M+1)
-            c = _cubic_select(cols, 0, lo[k], frac[k], work, "y")  # (M+1, M+1)
-            # the cubic may undershoot by rounding where the table is flat: no negative irradiance
-            torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
-            acc.addcmul_(coef[:, k, None, None], box[None])
+            for i, ((idx, wts), acc, box) in enumerate(zip(taps, accs, boxes)):
+                cols = _cubic_select(table, 1, idx[k], wts[k], work, f"x{i}")  # (L, M+1)
+                c = _cubic_select(cols, 0, idx[k], wts[k], work, f"y{i}")  # (M+1, M+1)
+                # the cubic may undershoot by rounding where the table is flat: no negative irradiance
+                torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
+                acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])
         if bar is not None:
             bar.update(len(members))

@@ -147,6 +147,7 @@ def spectral_psf(
     dtype: torch.dtype | None = None,
     check_sampling: str = "warn",
     anchor_waves: float | None = ANCHOR_WAVES,
+    also: tuple = (),
 ) -> SpectralPSF:
     """Spectral glare PSF of a source seen through ``aperture``, as energy-normalised L, M, S and rod kernels.
 
@@ -181,6 +182,9 @@ def spectral_psf(
         anchor_waves: spectral scaling (:mod:`torchglare.spectral.anchors`): propagate only at anchor
             wavelengths and rescale each to the wavelengths whose residual lens phase is within this many
             waves of it (czt Ochoa/Fresnel); ``None``: one propagation per wavelength (the exact path).
+        also: further windows ``((Grid, supersample), ...)`` of the same source (e.g. the fovea's); with spectral
+            scaling they are read from the same anchor propagations (their ``supersample`` unused), else each is
+            propagated with its own. Given, the result is the tuple ``(psf, *psfs of also)``.
 
     Returns:
         :class:`SpectralPSF` with ``.lms`` ``(3, M, M)``, ``.rod`` ``(1, M, M)`` and ``.outside`` ``(4,)``;
@@ -213,24 +217,28 @@ def spectral_psf(
     dlam = quadrature_weights(wl)
     weights = luminous_weights(wl) * (power * dlam)[None, :]  # (4, K)
     photopic_w = K_M * photopic_efficiency(wl) * power * dlam  # (K,), the V(λ) channel
-    key = None
+    scaled = anchor_waves is not None and method in SCALED_METHODS and transform == "czt"
+    windows = [(out, int(supersample))] + [(g, int(ss)) for g, ss in also]
+    keys = [None] * len(windows)
     folder = _cache.cache_dir(cache)
     if folder is not None:
-        key = _cache.cache_key(
-            "spectral_psf", version=_VERSION, aperture=eye_key or mask, grid=grid, out=out,
-            wavelengths=wl.tolist(), weights=weights.ravel().tolist(), focal_length=f, refractive_index=n,
-            method=method, transform=transform, supersample=int(supersample), lens=lens,
-            dtype=str(mask.dtype), **({} if anchor_waves is None else {"anchor_waves": float(anchor_waves)}),
-        )
-        hit = _cache.load(folder, key)
-        if hit is not None:
-            return SpectralPSF._from_entry(hit, mask.device)
+        common = dict(version=_VERSION, aperture=eye_key or mask, grid=grid, wavelengths=wl.tolist(),
+                      weights=weights.ravel().tolist(), focal_length=f, refractive_index=n, method=method,
+                      transform=transform, lens=lens, dtype=str(mask.dtype),
+                      **({} if anchor_waves is None else {"anchor_waves": float(anchor_waves)}))
+        keys = [_cache.cache_key("spectral_psf", out=g, supersample=ss, **common) if i == 0 or not scaled else
+                _cache.cache_key("spectral_psf", out=g, shared=[out, int(supersample)], **common)
+                for i, (g, ss) in enumerate(windows)]
+        hits = [_cache.load(folder, k) for k in keys]
+        if all(h is not None for h in hits):
+            got = [SpectralPSF._from_entry(h, mask.device) for h in hits]
+            return tuple(got) if also else got[0]
     if isinstance(mask, _Drawn):
         mask = mask()
 
     dev = mask.device
     real = torch.float64 if mask.dtype in (torch.float64, torch.complex128) else torch.float32
-    m = out.size
+    m = max(g.size * ss for g, ss in windows) // max(1, int(supersample))
     if chunk_size is None:
         budget = 2**28  # complex samples in flight per chunk (~2 GB in complex64 with temporaries)
         chunk_size = max(1, min(len(wl), budget // max(1, 4 * grid.size**2 + 2 * (m * supersample) ** 2)))
@@ -243,32 +251,38 @@ def spectral_psf(
     w = torch.as_tensor(w, dtype=torch.float64, device=dev)
     total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=dev),
                           distance=f, refractive_index=n, method=method)  # (K,)
-    bar = tqdm(total=len(wl), desc="spectral PSF", unit="λ", disable=(len(chunks) < 2) if progress is None else not progress)
-    scaled = anchor_waves is not None and method in SCALED_METHODS and transform == "czt"
+    bar = tqdm(total=len(wl) * (1 if scaled else len(windows)), desc="spectral PSF", unit="λ",
+               disable=(len(chunks) < 2) if progress is None else not progress)
     if scaled:
-        acc, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample, tolerance=float(anchor_waves),
-                                         bar=bar, focal_length=f, refractive_index=n, method=method, lens=lens,
-                                         check_sampling=check_sampling)
+        accs, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample, tolerance=float(anchor_waves),
+                                          bar=bar, also=[g for g, _ in windows[1:]], focal_length=f, refractive_index=n,
+                                          method=method, lens=lens, check_sampling=check_sampling)
     else:
-        # arguments, support and sampling are checked once here; the loop below reads no device value
-        sweep = PSFSweep(mask, grid, out, wl, focal_length=f, refractive_index=n, method=method, transform=transform,
-                         supersample=supersample, lens=lens, check_sampling=check_sampling)
-        acc, anchors = _accumulate(sweep, w, chunks, m, bar), len(wl)
+        accs = []
+        for g, ss in windows:
+            # arguments, support and sampling are checked once here; the loop below reads no device value
+            sweep = PSFSweep(mask, grid, g, wl, focal_length=f, refractive_index=n, method=method, transform=transform,
+                             supersample=ss, lens=lens, check_sampling=check_sampling)
+            accs.append(_accumulate(sweep, w, chunks, g.size, bar))
+        anchors = len(wl)
     bar.close()
     channel_power = (w * total[None, :]).sum(dim=1)  # (5,)
-    kernels = acc * out.spacing**2 / channel_power[:, None, None]
-    outside = 1.0 - kernels[:4].sum(dim=(-2, -1))
     y = K_M * float((photopic_efficiency(wl) * power * dlam).sum())
     ys = K_M_SCOTOPIC * float((scotopic_efficiency(wl) * power * dlam).sum())
     radiant = float((power * dlam).sum())
-    result = SpectralPSF(
-        lms=kernels[:3].to(real), rod=kernels[3:4].to(real), outside=outside.to(real), luminance=kernels[4:].to(real), out=out,
-        wavelengths=torch.as_tensor(wl), weights=torch.as_tensor(weights), photopic=y / radiant, scotopic=ys / radiant,
-        info={"method": method, "transform": transform, "grid": [grid.size, grid.width], "supersample": int(supersample),
-              "lens": lens, "channels": list(CHANNELS), "wavelength_count": int(len(wl)), "cache_key": key or "",
-              "focal_length": f, "refractive_index": n, "radiant": radiant,
-              "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0},
-    )
-    if folder is not None:
-        _cache.store(folder, key, result._entry())
-    return result
+    results = []
+    for (g, ss), acc, key in zip(windows, accs, keys):
+        kernels = acc * g.spacing**2 / channel_power[:, None, None]
+        outside = 1.0 - kernels[:4].sum(dim=(-2, -1))
+        results.append(SpectralPSF(
+            lms=kernels[:3].to(real), rod=kernels[3:4].to(real), outside=outside.to(real), luminance=kernels[4:].to(real),
+            out=g, wavelengths=torch.as_tensor(wl), weights=torch.as_tensor(weights), photopic=y / radiant,
+            scotopic=ys / radiant,
+            info={"method": method, "transform": transform, "grid": [grid.size, grid.width],
+                  "supersample": int(supersample if scaled else ss), "lens": lens, "channels": list(CHANNELS),
+                  "wavelength_count": int(len(wl)), "cache_key": key or "", "focal_length": f, "refractive_index": n,
+                  "radiant": radiant, "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0},
+        ))
+        if folder is not None:
+            _cache.store(folder, key, results[-1]._entry())
+    return tuple(results) if also else results[0]
