@@ -166,17 +166,20 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
     table = torch.zeros(side, side, dtype=torch.float64, device=coef.device)  # the summed-area table, reused
     work: dict = {}
     boxes = [acc.new_empty(acc.shape[-2:]) for acc in accs]
-    for g, (members, _) in enumerate(groups):
-        fine = sweep(g, g + 1, binned=False)[0]
-        table[1:, 1:].copy_(fine)
+    n = sweep.grid.size
+    chunk = max(1, min(len(groups), 2**28 // max(1, 4 * n * n + 2 * (side - 1) ** 2)))  # as spectral_psf's chunks
+    for start in range(0, len(groups), chunk):
+        fine = sweep(start, min(start + chunk, len(groups)), binned=False)  # anchors propagated together: cheaper
+        for j, (members, _) in enumerate(groups[start : start + chunk]):
+            table[1:, 1:].copy_(fine[j])
+            table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
+            for k in members.tolist():
+                for i, ((idx, wts), acc, box) in enumerate(zip(taps, accs, boxes)):
+                    cols = _cubic_select(table, 1, idx[k], wts[k], work, f"x{i}")  # (L, M+1)
+                    c = _cubic_select(cols, 0, idx[k], wts[k], work, f"y{i}")  # (M+1, M+1)
+                    # the cubic may undershoot by rounding where the table is flat: no negative irradiance
+                    torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
+                    acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])
+            if bar is not None:
+                bar.update(len(members))
         del fine
-        table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
-        for k in members.tolist():
-            for i, ((idx, wts), acc, box) in enumerate(zip(taps, accs, boxes)):
-                cols = _cubic_select(table, 1, idx[k], wts[k], work, f"x{i}")  # (L, M+1)
-                c = _cubic_select(cols, 0, idx[k], wts[k], work, f"y{i}")  # (M+1, M+1)
-                # the cubic may undershoot by rounding where the table is flat: no negative irradiance
-                torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
-                acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])
-        if bar is not None:
-            bar.update(len(members))
