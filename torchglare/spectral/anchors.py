@@ -88,7 +88,8 @@ def anchor_groups(wavelengths, residual: float, refractive_index: float, toleran
 
 
 def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch: float = 1.0):
-    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices and weights.
+    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices and weights,
+    the indices counted from the start of the block (a slice) of the table that they read.
 
     ``pitch``: the window's pixel pitch in pixels of the anchor's (padded) window. The table is read between
     its entries by cubic convolution (Keys, a = −½; exact for cubics, so the sub-samples are integrated as a
@@ -102,8 +103,9 @@ def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch:
     weights = np.stack([((-0.5 * t + 1.0) * t - 0.5) * t, (1.5 * t - 2.5) * t * t + 1.0,
                         ((-1.5 * t + 2.0) * t + 0.5) * t, (0.5 * t - 0.5) * t * t], axis=1)
     taps = np.clip(lo[:, None, :] + np.arange(-1, 3)[None, :, None], 0, last)
-    return (torch.as_tensor(taps, dtype=torch.int64, device=device),
-            torch.as_tensor(weights, dtype=torch.float64, device=device))
+    first = int(taps.min())  # the block of the table a window reads (a finer window reads only its middle)
+    return (torch.as_tensor(taps - first, dtype=torch.int64, device=device),
+            torch.as_tensor(weights, dtype=torch.float64, device=device), slice(first, int(taps.max()) + 1))
 
 
 def _cubic_select(table: torch.Tensor, dim: int, taps: torch.Tensor, weights: torch.Tensor, work: dict,
@@ -175,9 +177,9 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
             table[1:, 1:].copy_(fine[j])
             table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
             for k in members.tolist():
-                for i, ((idx, wts), acc, box) in enumerate(zip(taps, accs, boxes)):
-                    cols = _cubic_select(table, 1, idx[k], wts[k], work, f"x{i}")  # (L, M+1)
-                    c = _cubic_select(cols, 0, idx[k], wts[k], work, f"y{i}")  # (M+1, M+1)
+                for i, ((idx, wts, block), acc, box) in enumerate(zip(taps, accs, boxes)):
+                    rows = _cubic_select(table[block, block], 0, idx[k], wts[k], work, f"y{i}")  # (M+1, L): whole rows, contiguous
+                    c = _cubic_select(rows, 1, idx[k], wts[k], work, f"x{i}")  # (M+1, M+1)
                     # the cubic may undershoot by rounding where the table is flat: no negative irradiance
                     torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
                     acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])
