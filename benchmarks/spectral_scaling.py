@@ -90,6 +90,7 @@ def run(quick: bool) -> list[dict]:
 
 def write(rows: list[dict], header: str) -> None:
     RESULTS.mkdir(exist_ok=True)
+    plot(rows)
     keys = list(rows[0])
     with open(RESULTS / "spectral_scaling.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, keys)
@@ -99,6 +100,10 @@ def write(rows: list[dict], header: str) -> None:
     lines = [header, "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
     (RESULTS / "spectral_scaling.md").write_text("\n".join(lines) + "\n")
+
+
+def plot(rows: list[dict]) -> None:
+    """Error and speed-up against the tolerance (rows as written, or as read back from the csv)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -107,12 +112,14 @@ def write(rows: list[dict], header: str) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for case in dict.fromkeys((r["case"], r["a_mm"]) for r in rows):
         sel = [r for r in rows if (r["case"], r["a_mm"]) == case and r["anchor_waves"] != "exact"]
-        tol = [r["anchor_waves"] for r in sel]
-        ax[0].loglog(tol, [r["L1 Y"] for r in sel], "o-", label=f"{case[0]}, a = {case[1]:g} mm")
-        ax[1].semilogx(tol, [r["speedup"] for r in sel], "o-", label=f"{case[0]}, a = {case[1]:g} mm")
+        tol = [float(r["anchor_waves"]) for r in sel]
+        ax[0].loglog(tol, [float(r["L1 Y"]) for r in sel], "o-", label=f"{case[0]}, a = {float(case[1]):g} mm")
+        ax[1].semilogx(tol, [int(r["propagations"]) for r in sel], "o-", label=f"{case[0]}, a = {float(case[1]):g} mm")
     ax[0].set(xlabel="anchor_waves (tolerance, waves)", ylabel="kernel L1 (Y) against the exact path")
-    ax[1].set(xlabel="anchor_waves (tolerance, waves)", ylabel="speed-up against the exact path")
+    ax[1].set(xlabel="anchor_waves (tolerance, waves)", ylabel=f"propagations (exact path: {rows[0]['K']})")
     for x in ax:
+        x.set_xticks([0.02, 0.05, 0.1, 0.2], ["0.02", "0.05", "0.1", "0.2"])
+        x.minorticks_off()
         x.grid(True, which="both", alpha=0.3)
         x.legend(fontsize=8)
     fig.tight_layout()
@@ -122,11 +129,16 @@ def write(rows: list[dict], header: str) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--replot", action="store_true", help="only redraw the plot from the csv")
     args = p.parse_args()
+    if args.replot:
+        with open(RESULTS / "spectral_scaling.csv") as fh:
+            plot(list(csv.DictReader(fh)))
+        return
     start = os.getloadavg()
     t0 = time.perf_counter()
-    rows = run(args.quick)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    rows = run(args.quick)
     header = (f"# Spectral scaling against the exact path\n\n{platform.processor() or platform.machine()}, "
               f"{os.cpu_count()} cores, {torch.get_num_threads()} torch threads, torch {torch.__version__}, commit {commit}. "
               f"Eye(a), default particles, Ochoa + CZT, thin lens, D65, 380–780 nm at 1 nm; pupil grid 2.2a. "
