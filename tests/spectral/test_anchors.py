@@ -152,3 +152,19 @@ def test_a_second_window_shares_the_anchors_and_matches_its_own_exact_psf(case):
     # without spectral scaling each window is propagated with its own supersampling: the exact kernels
     _, own = spectral_psf(eye, grid, also=((fovea, 3),), **kw, anchor_waves=None)
     torch.testing.assert_close(own.kernels, exact.kernels, rtol=1e-5, atol=1e-9)
+
+
+def test_shared_windows_come_back_from_the_cache(tmp_path):
+    grid, out, fovea = optics.Grid(128, 3.3e-3), optics.Grid(9, 9 * 6e-6), optics.Grid(9, 9 * 2e-6)
+    eye = Eye(1.5e-3)
+    kw = dict(out=out, wavelengths=np.linspace(450e-9, 650e-9, 9), supersample=4, cache=tmp_path, check_sampling="ignore",
+              also=((fovea, 2),))
+    first = spectral_psf(eye, grid, **kw)
+    assert len(list(tmp_path.glob("*.pt"))) == 2
+    again = spectral_psf(eye, grid, **kw)
+    for a, b in zip(first, again):
+        assert a.out == b.out
+        torch.testing.assert_close(a.kernels, b.kernels)
+    # the shared window's entry is not the one a window propagated alone would find
+    alone = spectral_psf(eye, grid, **dict(kw, out=fovea, supersample=2, also=()))
+    assert alone.info["cache_key"] != again[1].info["cache_key"]
