@@ -135,7 +135,8 @@ def run(cases, exact: bool, save=None) -> list[dict]:
                 second = run_cli(code, cmd, work, cache)
                 rows.append(dict(case=case, path=tag, command="torchglare " + " ".join(cmd), uncached_s=first["wall"],
                                  user_s=first["user"], sys_s=first["sys"], sys_over_user=first["sys"] / max(first["user"], 1e-9),
-                                 cached_s=second["wall"], load_start=load0, load_end=os.getloadavg()[0]))
+                                 cached_s=second["wall"], cached_cpu_s=second["user"] + second["sys"], load_start=load0,
+                                 load_end=os.getloadavg()[0]))
                 print(rows[-1], flush=True)
                 if save is not None:
                     save(rows)
@@ -178,7 +179,7 @@ def main() -> None:
               f"{'/'.join(f'{x:.2f}' for x in start)} at the start, {'/'.join(f'{x:.2f}' for x in os.getloadavg())} at "
               f"the end; {time.perf_counter() - t0:.0f} s in all. Command: `python -m benchmarks.render_cost"
               f"{' --no-exact' if args.no_exact else ''}`. uncached/cached: wall clock of the command (start-up "
-              f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run). "
+              f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run); cached_cpu: user + sys of the cached run. "
               f"fast: the default (spectral scaling); exact: one propagation per wavelength (spectral_psf's "
               f"anchor_waves=None), same session. Errors of fast against exact: png Δ, the largest PNG difference in "
               f"1/255; hdr L1, Σ|Δ|/Σ of the --exr output; kernel L1, the largest channel's Σ|Δk|/Σk of the cached PSFs.")

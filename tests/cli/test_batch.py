@@ -72,9 +72,10 @@ def test_folder_with_damaged_files_then_resume(tmp_path, env, capfd, monkeypatch
         assert sum(str(p) in line for line in lines) == 1
     assert all(line.startswith("torchglare render: error:") for line in lines)
     assert "rendered 18," in o and "failed 2" in o
-    # one distinct plan: its spectral PSFs (the physical one and, for the default depiction, the foveal one)
-    # computed once for the 18 images, even without the disk cache
-    assert len(calls) == 2
+    # one distinct plan: its spectral PSFs (the physical one and, for the default depiction, the foveal one,
+    # read from the same anchor propagations in one spectral_psf call) computed once for the 18 images, even
+    # without the disk cache
+    assert len(calls) == 1
     for p in out.iterdir():
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
