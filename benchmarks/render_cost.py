@@ -172,8 +172,8 @@ def main() -> None:
     args = p.parse_args()
     start = os.getloadavg()
     t0 = time.perf_counter()
-    rows = run(args.cases, not args.no_exact, save=lambda rows: write(rows, "# render_cost: partial results (run still going)"))
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    rows = run(args.cases, not args.no_exact, save=lambda rows: write(rows, "# render_cost: partial results (run still going)"))
     header = (f"# What a user waits for: the command line with a fresh cache\n\n{platform.processor() or platform.machine()}, "
               f"{os.cpu_count()} cores, torch {torch.__version__}, commit {commit}. Load average (1/5/15 min) "
               f"{'/'.join(f'{x:.2f}' for x in start)} at the start, {'/'.join(f'{x:.2f}' for x in os.getloadavg())} at "
