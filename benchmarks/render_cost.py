@@ -15,7 +15,10 @@ Cases: a 1000×1000 photograph (CandleGlass from ``/work/shared/data/openexr-ima
 skipped if absent) at ``--fov 40``; a 3×3-pixel source of 1e5 cd/m² on 0.05 cd/m², 768², ``--fov 20``;
 ``torchglare demo`` (first run).
 
-    python -m benchmarks.render_cost [--no-exact] [--cases photo src3 demo]
+    python -m benchmarks.render_cost [--no-exact] [--cases photo src3 demo demo-quick src3-capped] [--name NAME]
+
+``demo-quick`` (``demo --quick``) and ``src3-capped`` (the 3×3 source with ``--max-pupil-size 1024
+--max-window 101``) are small enough to run the exact path beside the default on a loaded machine.
 
 Writes ``benchmarks/results/render_cost.{md,csv}``.
 """
@@ -64,6 +67,14 @@ def make_inputs(folder: Path, cases) -> dict:
         made["photo"] = ["photo.exr", "--fov", "40"]
     if "demo" in cases:
         made["demo"] = []
+    if "demo-quick" in cases:
+        made["demo-quick"] = ["--quick"]
+    if "src3-capped" in cases:
+        if "src3" not in made:
+            im = torch.full((3, 768, 768), 0.05)
+            im[:, 383:386, 383:386] = 1e5
+            write_exr(folder / "src3.exr", im, pixel_type="float")
+        made["src3-capped"] = ["src3.exr", "--fov", "20", "--max-pupil-size", "1024", "--max-window", "101"]
     return made
 
 
@@ -81,8 +92,8 @@ def run_cli(code: str, args: list[str], cwd: Path, cache: Path) -> dict:
 
 def command(case: str, args: list[str], tag: str) -> tuple[list[str], list[str]]:
     """The command line of a run and the output files it writes (relative to the work folder)."""
-    if case == "demo":
-        return ["demo", "--out", f"demo-{tag}"], [f"demo-{tag}"]
+    if case.startswith("demo"):
+        return ["demo", "--out", f"{case}-{tag}", *args], [f"{case}-{tag}"]
     return ["render", args[0], f"{case}-{tag}.png", *args[1:], "--exr", f"{case}-{tag}-hdr.exr", "--quiet"], \
         [f"{case}-{tag}.png", f"{case}-{tag}-hdr.exr"]
 
@@ -152,38 +163,41 @@ def run(cases, exact: bool, save=None) -> list[dict]:
     return rows
 
 
-def write(rows: list[dict], header: str) -> None:
+def write(rows: list[dict], header: str, name: str = "render_cost") -> None:
     RESULTS.mkdir(exist_ok=True)
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(RESULTS / "render_cost.csv", "w", newline="") as fh:
+    with open(RESULTS / f"{name}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, keys)
         w.writeheader()
         w.writerows(rows)
     fmt = lambda v: f"{v:.3g}" if isinstance(v, float) else str(v)  # noqa: E731
     lines = [header, "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     lines += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
-    (RESULTS / "render_cost.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--no-exact", action="store_true", help="skip the exact path (and the error columns)")
-    p.add_argument("--cases", nargs="+", default=["photo", "src3", "demo"], choices=["photo", "src3", "demo"])
+    p.add_argument("--cases", nargs="+", default=["photo", "src3", "demo"],
+                   choices=["photo", "src3", "demo", "demo-quick", "src3-capped"])
+    p.add_argument("--name", default="render_cost", help="results file name (benchmarks/results/NAME.{md,csv})")
     args = p.parse_args()
     start = os.getloadavg()
     t0 = time.perf_counter()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    rows = run(args.cases, not args.no_exact, save=lambda rows: write(rows, "# render_cost: partial results (run still going)"))
+    rows = run(args.cases, not args.no_exact, save=lambda rows: write(rows, "# render_cost: partial results (run still going)", args.name))
     header = (f"# What a user waits for: the command line with a fresh cache\n\n{platform.processor() or platform.machine()}, "
               f"{os.cpu_count()} cores, torch {torch.__version__}, commit {commit}. Load average (1/5/15 min) "
               f"{'/'.join(f'{x:.2f}' for x in start)} at the start, {'/'.join(f'{x:.2f}' for x in os.getloadavg())} at "
               f"the end; {time.perf_counter() - t0:.0f} s in all. Command: `python -m benchmarks.render_cost"
-              f"{' --no-exact' if args.no_exact else ''}`. uncached/cached: wall clock of the command (start-up "
+              f"{' --no-exact' if args.no_exact else ''}{' --cases ' + ' '.join(args.cases) if args.cases != ['photo', 'src3', 'demo'] else ''}"
+              f"{' --name ' + args.name if args.name != 'render_cost' else ''}`. uncached/cached: wall clock of the command (start-up "
               f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run); cached_cpu: user + sys of the cached run. "
               f"fast: the default (spectral scaling); exact: one propagation per wavelength (spectral_psf's "
               f"anchor_waves=None), same session. Errors of fast against exact: png Δ, the largest PNG difference in "
               f"1/255; hdr L1, Σ|Δ|/Σ of the --exr output; kernel L1, the largest channel's Σ|Δk|/Σk of the cached PSFs.")
-    write(rows, header)
+    write(rows, header, args.name)
 
 
 if __name__ == "__main__":
