@@ -168,3 +168,12 @@ def test_shared_windows_come_back_from_the_cache(tmp_path):
     # the shared window's entry is not the one a window propagated alone would find
     alone = spectral_psf(eye, grid, **dict(kw, out=fovea, supersample=2, also=()))
     assert alone.info["cache_key"] != again[1].info["cache_key"]
+
+
+def test_sub_samples_below_the_band_limited_rule_take_the_exact_path(case):
+    eye, grid, kw = case
+    coarse = dict(kw, supersample=4)  # the rule asks for 8 at 6.49 µm, 380 nm, 3 mm
+    got = spectral_psf(eye, grid, **coarse)
+    ref = spectral_psf(eye, grid, anchor_waves=None, **coarse)
+    assert got.info["propagations"] == 41 and got.info["anchor_waves"] == 0.0
+    torch.testing.assert_close(got.kernels, ref.kernels)

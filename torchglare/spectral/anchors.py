@@ -27,9 +27,10 @@ import torch
 from ..optics.grid import Grid
 from ..optics.lens import lens_path
 from ..optics.ochoa import ochoa_path
+from ..optics.sampling import band_limited_supersample
 from ..optics.sweep import PSFSweep
 
-__all__ = ["ANCHOR_WAVES", "MAX_SCALE", "support_radius", "residual_path", "anchor_groups", "scaled_accumulate"]
+__all__ = ["ANCHOR_WAVES", "MAX_SCALE", "support_radius", "sub_samples_resolve", "residual_path", "anchor_groups", "scaled_accumulate"]
 
 ANCHOR_WAVES = 0.1
 """Default tolerance (waves) on the λ-dependent residual phase within one anchor group. Measured against
@@ -48,6 +49,17 @@ def support_radius(mask: torch.Tensor, grid: Grid) -> float:
     r2 = x[:, None] ** 2 + x[None, :] ** 2
     on = mask != 0
     return math.sqrt(float(r2[on].max())) if bool(on.any()) else 0.0
+
+
+def sub_samples_resolve(mask: torch.Tensor, grid: Grid, out: Grid, wavelengths, supersample: int, focal_length: float,
+                        refractive_index: float) -> bool:
+    """Whether ``out``'s sub-samples meet the band-limited rule (:func:`~torchglare.optics.band_limited_supersample`)
+    at the shortest wavelength: only then do they hold each pixel's light as cell means that can be re-divided
+    at scaled pixel edges. (The mask's outermost open sample, less one grid spacing for its anti-aliased
+    edge, stands for the pupil radius.) Coarser sub-samples leave each wavelength to its own propagation."""
+    radius = max(0.0, support_radius(mask, grid) - grid.spacing)
+    lam = float(np.min(wavelengths)) / refractive_index
+    return int(supersample) >= band_limited_supersample(out.spacing, radius, lam, focal_length)
 
 
 def residual_path(method: str, grid: Grid, focal_length: float, lens: str = "thin", radius: float | None = None) -> float:

@@ -15,7 +15,7 @@ from ..errors import ParameterError, ShapeError
 from ..optics.grid import Grid
 from ..optics.power import retinal_power
 from ..optics.sweep import PSFSweep
-from .anchors import ANCHOR_WAVES, SCALED_METHODS, scaled_accumulate
+from .anchors import ANCHOR_WAVES, SCALED_METHODS, scaled_accumulate, sub_samples_resolve
 from .wavelength_step import needle_wavelengths
 from .spectrum import quadrature_weights, spectral_power, wavelength_samples
 
@@ -183,8 +183,8 @@ def spectral_psf(
             wavelengths and rescale each to the wavelengths whose residual lens phase is within this many
             waves of it (czt Ochoa/Fresnel); ``None``: one propagation per wavelength (the exact path).
         also: further windows ``((Grid, supersample), ...)`` of the same source (e.g. the fovea's); with spectral
-            scaling they are read from the same anchor propagations (their ``supersample`` unused), else each is
-            propagated with its own. Given, the result is the tuple ``(psf, *psfs of also)``.
+            scaling they are read from the same anchor propagations (their ``supersample`` unused), else (also when
+            ``out``'s sub-samples are coarser than the band-limited rule) each is propagated with its own. Given, the result is the tuple ``(psf, *psfs of also)``.
 
     Returns:
         :class:`SpectralPSF` with ``.lms`` ``(3, M, M)``, ``.rod`` ``(1, M, M)`` and ``.outside`` ``(4,)``;
@@ -226,7 +226,7 @@ def spectral_psf(
                       weights=weights.ravel().tolist(), focal_length=f, refractive_index=n, method=method,
                       transform=transform, lens=lens, dtype=str(mask.dtype),
                       **({} if anchor_waves is None else {"anchor_waves": float(anchor_waves)}))
-        keys = [_cache.cache_key("spectral_psf", out=g, supersample=ss, **common) if i == 0 or not scaled else
+        keys = [_cache.cache_key("spectral_psf", out=g, supersample=ss, **common) if i == 0 or anchor_waves is None else
                 _cache.cache_key("spectral_psf", out=g, shared=[out, int(supersample)], **common)
                 for i, (g, ss) in enumerate(windows)]
         hits = [_cache.load(folder, k) for k in keys]
@@ -251,6 +251,8 @@ def spectral_psf(
     w = torch.as_tensor(w, dtype=torch.float64, device=dev)
     total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=dev),
                           distance=f, refractive_index=n, method=method)  # (K,)
+    # sub-samples coarser than the band-limited rule cannot be re-divided at scaled pixel edges: exact path
+    scaled = scaled and sub_samples_resolve(mask, grid, out, wl, supersample, f, n)
     bar = tqdm(total=len(wl) * (1 if scaled else len(windows)), desc="spectral PSF", unit="λ",
                disable=(len(chunks) < 2) if progress is None else not progress)
     if scaled:
