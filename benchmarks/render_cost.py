@@ -101,8 +101,9 @@ def command(case: str, args: list[str], tag: str) -> tuple[list[str], list[str]]
 def _pngs(path: Path) -> dict:
     from PIL import Image
 
-    files = sorted(path.glob("*.png")) if path.is_dir() else [path]
-    return {f.name: np.asarray(Image.open(f).convert("RGB"), dtype=np.int16) for f in files}
+    if not path.is_dir():  # one render: its PNG, whatever the run named it
+        return {"image": np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)}
+    return {f.name: np.asarray(Image.open(f).convert("RGB"), dtype=np.int16) for f in sorted(path.glob("*.png"))}
 
 
 def _kernels(cache: Path) -> dict:
