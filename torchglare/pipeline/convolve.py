@@ -6,7 +6,48 @@ import torch
 
 from ..optics.czt import next_fast_len
 
-__all__ = ["fft_convolve"]
+__all__ = ["fft_convolve", "KernelSpectrum"]
+
+
+def _check(image_shape: tuple, kernel_shape: tuple) -> None:
+    if len(image_shape) < 3:
+        raise ValueError(f"image must have shape (*B, C, H, W), got {tuple(image_shape)}")
+    if len(kernel_shape) < 3 or kernel_shape[-1] != kernel_shape[-2]:
+        raise ValueError(f"kernel must have shape (C, M, M), got {tuple(kernel_shape)}")
+    if kernel_shape[-3] not in (1, image_shape[-3]):
+        raise ValueError(f"kernel has {kernel_shape[-3]} channels, the image {image_shape[-3]}")
+
+
+class KernelSpectrum:
+    """A centred kernel's ``rfft2`` at the padded size of ``H × W`` images, computed once: calling it
+    convolves an image as :func:`fft_convolve` does (one forward and one inverse FFT of the image).
+
+    A kernel wider than ``2H − 1`` (``2W − 1``) is cropped to that first: the rest cannot reach the
+    image. ``nbytes`` is the memory the spectrum holds.
+
+    Shape:
+        ``kernel``: ``(C, M, M)`` or ``(*B, C, M, M)``; call with ``(*B, C, H, W)`` → ``(*B, C, H, W)``.
+    """
+
+    def __init__(self, kernel: torch.Tensor, height: int, width: int):
+        m = kernel.shape[-1]
+        self.height, self.width = int(height), int(width)
+        # kernel samples more than H − 1 rows (W − 1 columns) from the centre put no light on the image
+        self.ry, self.rx = min(m // 2, self.height - 1), min(m // 2, self.width - 1)
+        cropped = kernel[..., m // 2 - self.ry : m // 2 + self.ry + 1, m // 2 - self.rx : m // 2 + self.rx + 1]
+        self.padded = (next_fast_len(self.height + 2 * self.ry), next_fast_len(self.width + 2 * self.rx))
+        self.dtype, self.channels = kernel.dtype, kernel.shape[-3]
+        self.spectrum = torch.fft.rfft2(cropped, s=self.padded)
+
+    @property
+    def nbytes(self) -> int:
+        return self.spectrum.numel() * self.spectrum.element_size()
+
+    def __call__(self, image: torch.Tensor) -> torch.Tensor:
+        if image.shape[-2:] != (self.height, self.width):
+            raise ValueError(f"this spectrum convolves {self.height}×{self.width} images, got {tuple(image.shape[-2:])}")
+        full = torch.fft.irfft2(torch.fft.rfft2(image, s=self.padded) * self.spectrum, s=self.padded)
+        return full[..., self.ry : self.ry + self.height, self.rx : self.rx + self.width]
 
 
 def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
@@ -16,7 +57,8 @@ def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     single 1 at its centre returns the image unchanged. Light that the kernel carries beyond the
     image's border is lost from the result (it fell outside the picture), never folded back in.
     A kernel wider than ``2H − 1`` (``2W − 1``) is cropped to that first: the rest cannot reach
-    the image, so the result is the same at a smaller FFT.
+    the image, so the result is the same at a smaller FFT. (:class:`KernelSpectrum` keeps the
+    kernel's spectrum for the next image.)
 
     Args:
         image: ``(*B, C, H, W)`` real.
@@ -25,18 +67,5 @@ def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     Shape:
         Output ``(*B, C, H, W)``.
     """
-    if image.ndim < 3:
-        raise ValueError(f"image must have shape (*B, C, H, W), got {tuple(image.shape)}")
-    if kernel.ndim < 3 or kernel.shape[-1] != kernel.shape[-2]:
-        raise ValueError(f"kernel must have shape (C, M, M), got {tuple(kernel.shape)}")
-    if kernel.shape[-3] not in (1, image.shape[-3]):
-        raise ValueError(f"kernel has {kernel.shape[-3]} channels, the image {image.shape[-3]}")
-    h, w = image.shape[-2:]
-    m = kernel.shape[-1]
-    # kernel samples more than H − 1 rows (W − 1 columns) from the centre put no light on the image
-    ry, rx = min(m // 2, h - 1), min(m // 2, w - 1)
-    kernel = kernel[..., m // 2 - ry : m // 2 + ry + 1, m // 2 - rx : m // 2 + rx + 1].to(image.dtype)
-    ph, pw = next_fast_len(h + 2 * ry), next_fast_len(w + 2 * rx)
-    spec = torch.fft.rfft2(image, s=(ph, pw)) * torch.fft.rfft2(kernel, s=(ph, pw))
-    full = torch.fft.irfft2(spec, s=(ph, pw))
-    return full[..., ry : ry + h, rx : rx + w]
+    _check(tuple(image.shape), tuple(kernel.shape))
+    return KernelSpectrum(kernel.to(image.dtype), *image.shape[-2:])(image)

@@ -369,7 +369,7 @@ class Glare(nn.Module):
         mask = (y >= threshold).to(stim.dtype)
         n_src = int(mask.sum())
         if psf is not None and n_src:
-            glared = add_glare(stim, psf.kernels, mask)
+            glared = add_glare(stim, psf, mask, cache=self.plans.kernels)
         else:
             glared = stim
         t["convolve"] = time.perf_counter() - t2

@@ -19,6 +19,8 @@ import math
 from collections import OrderedDict
 from typing import Any, Callable, Hashable
 
+from .kernel_cache import KernelCache
+
 __all__ = ["LUMINANCE_STEP", "PlanMemo", "level"]
 
 LUMINANCE_STEP = 0.01  # relative step of the luminances the planner sees (±0.5 %)
@@ -37,13 +39,15 @@ class PlanMemo:
     """At most ``size`` results of ``compute()`` by key, the least recently used dropped first.
 
     ``hits`` and ``misses`` count the look-ups (for tests and for users checking that a loop does
-    not re-plan).
+    not re-plan). ``kernels`` is a :class:`~torchglare.pipeline.kernel_cache.KernelCache` of the
+    prepared convolutions (kernel spectra) of the plans' PSFs, emptied with the memo.
     """
 
     def __init__(self, size: int = 64):
         self.size = int(size)
         self.entries: OrderedDict[Hashable, Any] = OrderedDict()
         self.hits = self.misses = 0
+        self.kernels = KernelCache()
 
     def get(self, key: Hashable, compute: Callable[[], Any]) -> Any:
         if key in self.entries:
@@ -59,6 +63,7 @@ class PlanMemo:
 
     def clear(self) -> None:
         self.entries.clear()
+        self.kernels.clear()
         self.hits = self.misses = 0
 
     def __len__(self) -> int:

@@ -10,58 +10,80 @@ into a part spread by the PSF and a part left in place.
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 
-from .convolve import fft_convolve
+from .convolve import KernelSpectrum, _check
+from .far_field import FarFieldConvolution, choose_split, tail_slope
+from .support import source_support
 
-__all__ = ["add_glare", "source_support", "clamp_unit"]
+__all__ = ["add_glare", "prepare_convolution", "source_support", "clamp_unit"]
 
 
-def source_support(weights: torch.Tensor, size: int, steps: int = 4) -> torch.Tensor:
-    """0 where no kernel of ``size`` pixels centred on a source pixel (``weights > 0``) reaches, 1
-    elsewhere: the FFT's round-off (≈ 1e-7 of the brightest source in float32) stays out of the rest
-    of the picture.
+def _smooth_from(psf) -> int | None:
+    """The radius (pixels) beyond which ``psf``'s kernels are the smooth ensemble-mean tail, or ``None``
+    (no tail, or the fovea depiction, whose tail carries needles)."""
+    info = getattr(psf, "info", None) or {}
+    tail = info.get("tail")
+    if not isinstance(tail, dict) or "depiction" in info:
+        return None
+    return int(tail["computed"]) // 2 + 1
 
-    A dilation on blocks of ``b = ⌈(size // 2) / steps⌉`` pixels (one pass over the image, whatever the
-    kernel size): the support holds every pixel within ``size // 2`` of a source and none farther than
-    ``(steps + 1)·b − 1``.
+
+def prepare_convolution(kernels: torch.Tensor, height: int, width: int, smooth_from: int | None = None):
+    """The convolution of ``height × width`` images with ``kernels``: multi-resolution
+    (:class:`~torchglare.pipeline.far_field.FarFieldConvolution`) where the kernels are smooth beyond
+    ``smooth_from`` pixels and the split is cheaper (:func:`~torchglare.pipeline.far_field.choose_split`),
+    else the full-resolution :class:`~torchglare.pipeline.convolve.KernelSpectrum`.
 
     Shape:
-        ``weights``: ``(B, 1, H, W)``; output the same, no gradient.
+        ``kernels``: ``(C, M, M)`` or ``(*B, C, M, M)``.
     """
-    r = size // 2
-    h, w = weights.shape[-2:]
-    with torch.no_grad():
-        m = (weights > 0).to(weights.dtype)
-        b = max(1, -(-r // steps))
-        k = -(-r // b)  # blocks to dilate by
-        coarse = F.max_pool2d(m, b, stride=b, ceil_mode=True) if b > 1 else m
-        coarse = F.max_pool2d(coarse, 2 * k + 1, stride=1, padding=k)
-        if b > 1:
-            hc, wc = coarse.shape[-2:]
-            coarse = F.interpolate(coarse, size=(hc * b, wc * b), mode="nearest")[..., :h, :w]
-        return coarse
+    split = None
+    if smooth_from is not None and not kernels.requires_grad:
+        split = choose_split(kernels.shape[-1], height, width, smooth_from, tail_slope(kernels, smooth_from))
+    if split is None:
+        return KernelSpectrum(kernels, height, width)
+    return FarFieldConvolution(kernels, height, width, split)
 
 
-def add_glare(stimulus: torch.Tensor, kernels: torch.Tensor, weight: torch.Tensor, *, gain=None,
-              far_round_off: bool = True) -> torch.Tensor:
+def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=None,
+              far_round_off: bool = True, cache=None) -> torch.Tensor:
     """``kernels ⊛ (weight · gain · stimulus) + (1 − weight) · stimulus`` (zero-padded FFT convolution).
 
     Args:
         stimulus: ``(B, C, H, W)`` retinal stimulus (L, M, S[, rod]), cd/m².
-        kernels: ``(C, M, M)`` shared or ``(B, C, M, M)`` per-sample energy-normalised kernels.
+        kernels: ``(C, M, M)`` shared or ``(B, C, M, M)`` per-sample energy-normalised kernels, or a
+            :class:`~torchglare.spectral.SpectralPSF`: its kernels, and where it was continued by the
+            smooth tail, the far field convolved on a coarser grid (:mod:`~torchglare.pipeline.far_field`).
         weight: ``(B, 1, H, W)`` source weights in [0, 1] (in the graph or not, as the caller chose).
         gain: ``None`` or a factor (number, or ``(B, 1, 1, 1)`` tensor) on the sources' light.
         far_round_off: ``False`` zeroes the convolution where no kernel reaches a source
             (:func:`source_support`), so pixels far from every source come back bitwise.
+        cache: a :class:`~torchglare.pipeline.kernel_cache.KernelCache` keeping the kernels' spectra
+            for the next call (``None``: prepared and dropped).
 
     Shape:
         Output ``(B, C, H, W)``, like ``stimulus``.
     """
+    psf = kernels if hasattr(kernels, "lms") else None
+    owners = (psf.lms, psf.rod) if psf is not None else (kernels,)
+    lead = owners[0].shape
+    shape = (*lead[:-3], sum(t.shape[-3] for t in owners), *lead[-2:])  # psf.kernels, not yet stacked
+    _check(tuple(stimulus.shape), shape)
+    smooth = _smooth_from(psf)
+    h, w = stimulus.shape[-2:]
+
+    def prepare():
+        k = psf.kernels if psf is not None else kernels
+        return prepare_convolution(k.to(dtype=stimulus.dtype, device=stimulus.device), h, w, smooth)
+
+    if cache is None or any(t.requires_grad for t in owners):
+        convolve = prepare()
+    else:
+        convolve = cache.get(owners, (h, w, stimulus.dtype, stimulus.device, smooth), prepare)
     sources = stimulus * weight if gain is None else stimulus * (weight * gain)
-    spread = fft_convolve(sources, kernels.to(dtype=stimulus.dtype, device=stimulus.device))
+    spread = convolve(sources)
     if not far_round_off:
-        spread = spread * source_support(weight, kernels.shape[-1])
+        spread = spread * source_support(weight, shape[-1])
     return spread + stimulus * (1.0 - weight)
 
 

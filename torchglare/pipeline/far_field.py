@@ -1,0 +1,221 @@
+"""Multi-resolution convolution: the detailed near field at full resolution, the smooth far field on a
+grid ``s`` times coarser.
+
+A kernel continued by the ensemble-mean tail (:func:`~torchglare.spectral.tail.extend_psf`) reaches
+``2·max(H, W) − 1`` pixels, but beyond its computed window it is a smooth radial profile. It is split
+exactly, ``K = K_near + K_far`` with ``K_near = w·K`` (``w = 1`` out to the split radius ``r₀``, a raised
+cosine to 0 at ``r₁ = r₀ + F``) and ``K_far = K − K_near``, so no light is lost or counted twice:
+
+* ``K_near`` (``(2r₁ + 1)²`` pixels) is convolved at full resolution (:class:`KernelSpectrum`);
+* the sources are splatted onto nodes at the centres of ``s × s`` blocks with bilinear (tent) weights
+  (each pixel's light shared among its 4 nearest nodes, their centroid kept), convolved with
+  ``K_far`` tent-filtered and sampled every ``s`` pixels (its sum kept exactly), and interpolated
+  back bilinearly (the adjoint of the splat), so the far field is ``K_far`` blurred by three tents
+  (variance ``s²/2`` per axis) and shifted by nothing;
+* the near field is zeroed where no source lies within ``r₁`` (:func:`source_support`: it holds only
+  the FFT's round-off there);
+* everything is computed in float64 and returned in the sources' dtype: in float32 the FFT's
+  round-off, about 1e-7 of the brightest source's light at every pixel within reach, shows on dark
+  pixels next to headlights (up to 9.5/255 of display white on the demo's night scene with the
+  full-resolution float32 convolution, ``benchmarks/pipeline_cost.py``); the near field's FFT is
+  small enough to afford float64;
+* the far field is then scaled, per image and channel, to the light that the full-resolution
+  ``K_far`` puts on the image (``Σ_p S(p)·A(p)``, ``A`` from the kernel's summed-area table), so
+  each channel's total is that of :func:`fft_convolve` to round-off.
+
+The blur's relative error on a profile ``ρ^(−p)`` is about ``(s·p / 2ρ)²`` (second-order term of the
+blur, ``∇²ρ^(−p) = p² ρ^(−p−2)``); :func:`choose_split` picks ``r₀`` for a target of it, the fade
+``F = 8s`` and the factor with the fewest FFT samples. ``benchmarks/pipeline_cost.py`` measures the
+display error against the full-resolution convolution on the demo's night scene.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from ..optics.czt import next_fast_len
+from .convolve import KernelSpectrum
+from .support import source_support
+
+__all__ = ["Split", "choose_split", "FarFieldConvolution", "tail_slope"]
+
+TOLERANCE = 2e-3  # target relative error of the far field's blur at the split radius
+FACTORS = (2, 4, 8, 16)
+FADE = 8  # the near weight fades out over FADE·s pixels: the far kernel's cut-out is then as smooth as its tail
+
+
+@dataclass(frozen=True)
+class Split:
+    """Near field out to ``radius`` (fully) and ``radius + fade`` (faded); far field ``factor`` times coarser."""
+
+    radius: int
+    fade: int
+    factor: int
+
+    @property
+    def outer(self) -> int:
+        return self.radius + self.fade
+
+
+def tail_slope(kernels: torch.Tensor, start: int) -> float:
+    """The steepest log–log slope ``p`` (``K ∝ ρ^(−p)``) of the kernels along their row through the
+    centre, from ``start`` pixels out to half the kernel's radius (where the tail's own taper begins
+    to matter less than its fall-off), over the channels.
+
+    Shape:
+        ``kernels``: ``(*, C, M, M)``.
+    """
+    m = kernels.shape[-1]
+    c = m // 2
+    end = max(start + 2, c // 2)
+    row = kernels[..., c, c + start : c + end + 1].detach().double().reshape(-1, end - start + 1).clamp_min(1e-300)
+    r = torch.arange(start, end + 1, dtype=torch.float64)
+    slope = -(row[:, 1:].log() - row[:, :-1].log()) / (r[1:].log() - r[:-1].log())
+    return float(slope.max().clamp_min(0.0))
+
+
+def choose_split(size: int, height: int, width: int, smooth_from: int, slope: float,
+                 tolerance: float | None = None) -> Split | None:
+    """The split of a ``size``-pixel kernel for ``height × width`` images that costs the fewest FFT
+    samples, or ``None`` when convolving at full resolution is cheaper.
+
+    For each factor ``s``: ``r₀ = max(smooth_from, ⌈s·p / (2√tolerance)⌉)`` (the blur's relative error
+    ``(s·p / 2r₀)²`` at most ``tolerance``; ``smooth_from``: where the kernel is the smooth tail),
+    fade ``F = 8s``; cost ``(H + 2r₁)(W + 2r₁)`` at full resolution plus the coarse grid's padded size.
+    """
+    tolerance = TOLERANCE if tolerance is None else tolerance
+    half = size // 2
+    ry, rx = min(half, height - 1), min(half, width - 1)
+    full = next_fast_len(height + 2 * ry) * next_fast_len(width + 2 * rx)
+    best, best_cost = None, full
+    for s in FACTORS:
+        r0 = max(int(smooth_from), math.ceil(s * max(slope, 1.0) / (2 * math.sqrt(tolerance))))
+        split = Split(r0, FADE * s, s)
+        if split.outer >= half:
+            continue
+        r1 = min(split.outer, height - 1, width - 1)
+        hc, wc = -(-height // s) + 2, -(-width // s) + 2
+        rc = half // s + 1
+        cost = (next_fast_len(height + 2 * r1) * next_fast_len(width + 2 * r1)
+                + next_fast_len(hc + 2 * min(rc, hc - 1)) * next_fast_len(wc + 2 * min(rc, wc - 1)))
+        if cost < 0.8 * best_cost:
+            best, best_cost = split, cost
+    return best
+
+
+def _tent(s: int, dtype, device) -> torch.Tensor:
+    """``(s, 3)`` bilinear weights of the pixels of a block on the previous, own and next node (block centres)."""
+    u = torch.arange(s, dtype=torch.float64) - (s - 1) / 2
+    w = torch.stack([(-u).clamp_min(0) / s, 1 - u.abs() / s, u.clamp_min(0) / s], dim=-1)
+    return w.to(dtype=dtype, device=device)
+
+
+def _splat(x: torch.Tensor, w: torch.Tensor, dim: int) -> torch.Tensor:
+    """Bilinear splat of ``x`` along ``dim`` (length a multiple of s) onto ``n/s + 2`` nodes (a ghost at each end)."""
+    x = x.movedim(dim, -1)
+    s = w.shape[0]
+    parts = x.reshape(*x.shape[:-1], x.shape[-1] // s, s) @ w  # (..., n/s, 3)
+    nodes = F.pad(parts[..., 1], (1, 1)) + F.pad(parts[..., 0], (0, 2)) + F.pad(parts[..., 2], (2, 0))
+    return nodes.movedim(-1, dim)
+
+
+def _interpolate(y: torch.Tensor, w: torch.Tensor, dim: int) -> torch.Tensor:
+    """Bilinear interpolation from nodes to pixels along ``dim``: the adjoint of :func:`_splat`."""
+    y = y.movedim(dim, -1)
+    s = w.shape[0]
+    three = torch.stack([y[..., :-2], y[..., 1:-1], y[..., 2:]], dim=-1)  # (..., n/s, 3)
+    x = (three @ w.T).reshape(*y.shape[:-1], (y.shape[-1] - 2) * s)
+    return x.movedim(-1, dim)
+
+
+def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
+    """``K_c[D] = Σ_d t(d)·K(s·D + d) / s²`` (tent ``t`` of half-width s), ``D ∈ [−R, R]²``, ``R = c//s + 1``:
+    ``s²·Σ K_c = Σ K`` exactly (the tents are a partition of unity)."""
+    m = far.shape[-1]
+    c = m // 2
+    r = c // s + 1
+    pad = r * s + s - 1 - c
+    lead = far.shape[:-2]
+    x = F.pad(far.reshape(-1, 1, m, m), (pad, pad, pad, pad))
+    t = (1 - torch.arange(-(s - 1), s, dtype=far.dtype, device=far.device).abs() / s) / s
+    x = F.conv2d(x, t.reshape(1, 1, -1, 1), stride=(s, 1))
+    x = F.conv2d(x, t.reshape(1, 1, 1, -1), stride=(1, s))
+    return x.reshape(*lead, 2 * r + 1, 2 * r + 1)
+
+
+def _on_image(far: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """``A(p) = Σ_{q in the image} K(q − p)``: the fraction of a source's light at pixel ``p`` that ``K``
+    puts on the image, from the kernel's summed-area table (float64).
+
+    Shape:
+        ``far``: ``(*, M, M)`` → ``(*, H, W)``.
+    """
+    m = far.shape[-1]
+    c = m // 2
+    sat = F.pad(far.double().cumsum(-1).cumsum(-2), (1, 0, 1, 0))  # sat[i, j] = Σ_{a<i, b<j} K[a, b]
+    py = torch.arange(height, device=far.device)
+    px = torch.arange(width, device=far.device)
+    lo_y, hi_y = (c - py).clamp(0, m), (c + height - py).clamp(0, m)
+    lo_x, hi_x = (c - px).clamp(0, m), (c + width - px).clamp(0, m)
+
+    def at(iy, ix):
+        return sat.index_select(-2, iy).index_select(-1, ix)
+
+    return at(hi_y, hi_x) - at(lo_y, hi_x) - at(hi_y, lo_x) + at(lo_y, lo_x)
+
+
+class FarFieldConvolution:
+    """``sources ⊛ kernels`` for ``height × width`` images by the multi-resolution ``split``: the near
+    kernel's spectrum, the coarse far kernel's spectrum and the far field's on-image fractions, prepared once.
+
+    ``nbytes`` is the memory it holds (for :class:`~torchglare.pipeline.kernel_cache.KernelCache`).
+
+    Shape:
+        ``kernels``: ``(C, M, M)`` or ``(*B, C, M, M)``; call with ``(*B, C, H, W)`` → ``(*B, C, H, W)``.
+    """
+
+    def __init__(self, kernels: torch.Tensor, height: int, width: int, split: Split):
+        m = kernels.shape[-1]
+        c = m // 2
+        self.height, self.width, self.split = int(height), int(width), split
+        s = split.factor
+        k64 = kernels.detach().double()
+        coords = torch.arange(m, dtype=torch.float64, device=kernels.device) - c
+        rho = torch.sqrt(coords[:, None] ** 2 + coords[None, :] ** 2)
+        keep = 0.5 + 0.5 * torch.cos(math.pi * ((rho - split.radius) / split.fade).clamp(0.0, 1.0))
+        r1 = split.outer
+        near = (k64 * keep)[..., c - r1 : c + r1 + 1, c - r1 : c + r1 + 1]
+        far = k64 * (1 - keep)  # K − K_near: the two parts sum to K exactly
+        self.near = KernelSpectrum(near, self.height, self.width)
+        self.rows, self.cols = -(-self.height // s) * s, -(-self.width // s) * s  # padded to whole blocks
+        self.coarse = KernelSpectrum(_coarse_kernel(far, s), self.rows // s + 2, self.cols // s + 2)
+        self.on_image = _on_image(far, self.height, self.width)
+        self.tent = _tent(s, torch.float64, kernels.device)
+
+    @property
+    def nbytes(self) -> int:
+        return self.near.nbytes + self.coarse.nbytes + self.on_image.numel() * self.on_image.element_size()
+
+    def far_field(self, sources: torch.Tensor) -> torch.Tensor:
+        """The far field alone (float64), before its light is scaled to the full-resolution one's."""
+        h, w = self.height, self.width
+        x = F.pad(sources.double(), (0, self.cols - w, 0, self.rows - h))
+        nodes = _splat(_splat(x, self.tent, -1), self.tent, -2)
+        spread = self.coarse(nodes)
+        return _interpolate(_interpolate(spread, self.tent, -2), self.tent, -1)[..., :h, :w]
+
+    def __call__(self, sources: torch.Tensor) -> torch.Tensor:
+        if sources.shape[-2:] != (self.height, self.width):
+            raise ValueError(f"prepared for {self.height}×{self.width} images, got {tuple(sources.shape[-2:])}")
+        x = sources.double()
+        far = self.far_field(x)
+        target = (x * self.on_image).sum((-2, -1), keepdim=True)
+        got = far.sum((-2, -1), keepdim=True)
+        scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
+        # the near field is exactly 0 beyond r₁ from every source: only the FFT's round-off is zeroed there
+        support = source_support(x.detach().abs().amax(-3, keepdim=True), 2 * self.split.outer + 1)
+        return (self.near(x) * support + far * scale).to(sources.dtype)
