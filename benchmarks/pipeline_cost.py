@@ -1,23 +1,34 @@
-"""End-to-end cost of ``torchglare.Glare`` on a 1920×1080 HDR frame, by stage, in units of one FFT.
+"""Cost of a cached 1920×1080 frame of ``torchglare.Glare``, by stage, in units of one FFT, and the
+error of the multi-resolution far field against the full-resolution convolution.
 
-A procedural night frame (linear sRGB, cd/m²): a textured background around 1 cd/m² (0.3–3) with
-a few small white sources of 1e4–1e5 cd/m² (headlights, street lights, highlights). It goes
-through ``Glare(field_of_view=60°)`` (default eye adapted to the frame, D65 sources, Ochoa + CZT,
-planner defaults) in three modes:
+Two scenes (linear sRGB, cd/m²):
 
-* ``uncached``: a fresh module and an empty on-disk cache (``TORCHGLARE_CACHE`` → a new temporary
-  folder): plan, spectral PSF, convolution, response;
-* ``disk cache``: a fresh module, the PSF read from the cache folder the uncached run filled;
-* ``in memory``: the same module called again (the PSF held by the module).
+* ``night (demo)``: the night-driving scene of ``torchglare demo`` (:func:`torchglare.scenes.night_driving`,
+  seed 0) at 1920×1080, ``Eye(3 mm)`` (the paper's night pupil), ``max_wavelengths=24``,
+  ``max_window=129``, ``max_pupil_size=2048`` (the setting of issue 13): its lit road makes about
+  640 000 pixels sources, so the kernel is continued by the smooth tail to ``2·max(H, W) − 1``;
+* ``procedural``: a textured background around 1 cd/m² with 8 small sources of 1e4–1e5 cd/m², the
+  default adapted eye and planner defaults (the easy case: a 449² kernel).
 
-Each stage (``Glare.last_info.timings``: plan, psf, convolve, response) is given in seconds and as a
-ratio to one ``torch.fft.rfft2`` of one channel of the frame zero-padded to the size
-``fft_convolve`` pads to (``next_fast_len(H + M − 1) × next_fast_len(W + M − 1)``, M the kernel
-size), timed in the same round (median of 7). Rounds interleave the modes. Memory: the peak RSS
-(``VmHWM`` after ``echo 5 > /proc/self/clear_refs``) during the call, absolute and above the RSS
-before it. Errors: each mode's output against the uncached one (should be 0: the cache is exact)
-and against a float64 evaluation of the same pipeline with the same PSF; the header gives the
-energy balance of the convolution.
+Each scene: one uncached call (a fresh on-disk cache folder: plan, spectral PSF, convolution,
+response), then ``R`` rounds of the cached frame (the same module called again: the PSF, the plan
+and the kernels' spectra in memory), each stage (``Glare.last_info.timings``) in seconds and as a
+ratio to the unit, timed in the same round right after the call:
+
+* **unit**: one ``torch.fft.rfft2`` of one float32 channel of 1440×2250 (the unit of issue 13's goal,
+  282 units at filing), median of 7;
+* ``rfft2 padded ms``: one rfft2 of one channel at the padded size of today's full-resolution
+  convolution of the frame (``next_fast_len(H + 2r_y) × next_fast_len(W + 2r_x)``, the kernel cropped
+  to ``2H − 1 × 2W − 1``), for scale.
+
+The convolution stage is also timed, in the same round, as it was before the split
+(``add_glare(stim, psf.kernels, mask)``: full resolution, kernel spectrum recomputed per call).
+
+Errors (once per scene, display values in [0, 1]): the output of the cached frame's convolution
+(the multi-resolution split where the planner's tail allows it) against the full-resolution float32
+convolution (today's) and against the full-resolution float64 convolution (the truth both
+approximate), the same PSF, source threshold and reference white; pixels more than 1/255 off;
+energy per channel of the convolution against the full-resolution float64 one.
 
     python -m benchmarks.pipeline_cost [--quick] [--rounds R] [--out DIR]
 
@@ -28,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import gc
 import math
 import os
@@ -37,12 +49,14 @@ import time
 from pathlib import Path
 
 import torch
-from tqdm.auto import tqdm
 
 from torchglare import Glare
+from torchglare.eye import Eye
 from torchglare.optics.czt import next_fast_len
-from torchglare.pipeline import fft_convolve
-from torchglare.response import rgb_to_stimulus
+from torchglare.pipeline.far_field import FarFieldConvolution
+from torchglare.pipeline.sources import add_glare
+from torchglare.response.colour import mix_channels
+from torchglare.scenes import night_driving
 
 from .spectral_cost import RESULTS, machine, measure
 
@@ -52,7 +66,8 @@ SOURCES = (  # (row, column, half size in px, luminance cd/m²), at 1920×1080
     (300, 240, 1, 3e4), (330, 700, 1, 3e4), (345, 1150, 1, 2e4), (360, 1600, 1, 2e4),  # street lights
     (760, 1400, 0, 1e4), (880, 420, 0, 1e4),  # specular highlights
 )
-MODES = ("uncached", "disk cache", "in memory")
+UNIT = (1440, 2250)
+STAGES = ("total", "plan", "psf", "convolve", "response")
 
 
 def frame(height: int = 1080, width: int = 1920, seed: int = 0) -> torch.Tensor:
@@ -71,146 +86,166 @@ def frame(height: int = 1080, width: int = 1920, seed: int = 0) -> torch.Tensor:
     return img.to(torch.float32)
 
 
-def fft_unit(h: int, w: int, m: int, repeats: int = 7) -> tuple[float, float, tuple[int, int]]:
-    """Median seconds of one rfft2 of a padded ``H × W`` plane, and of the 4-channel stimulus stack."""
-    ph, pw = next_fast_len(h + m - 1), next_fast_len(w + m - 1)
-    plane = torch.rand(h, w)
-    stack4 = torch.rand(1, 4, h, w)
-    torch.fft.rfft2(plane, s=(ph, pw)), torch.fft.rfft2(stack4, s=(ph, pw))  # plans and first-touch pages
-    one, four = [], []
+def scenes(quick: bool) -> list[tuple[str, torch.Tensor, float, dict]]:
+    h, w = (270, 480) if quick else (1080, 1920)
+    capped = dict(max_wavelengths=3, max_pupil_size=128, max_window=15) if quick else {}
+    night = night_driving(h, w, seed=0)
+    demo = dict(eye=Eye(3e-3), max_wavelengths=3 if quick else 24, max_window=15 if quick else 129,
+                max_pupil_size=128 if quick else 2048)
+    return [("night (demo)", night.image[None], night.field_of_view, demo), ("procedural", frame(h, w), FOV, capped)]
+
+
+def _median_time(fn, repeats: int = 7) -> float:
+    fn()
+    times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        torch.fft.rfft2(plane, s=(ph, pw))
-        one.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        torch.fft.rfft2(stack4, s=(ph, pw))
-        four.append(time.perf_counter() - t0)
-    return statistics.median(one), statistics.median(four), (ph, pw)
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
-def energy_balance(image: torch.Tensor, module: Glare) -> float:
-    """max over channels of |Σ glared − (Σ stimulus − outside·Σ sources)| / Σ stimulus, float64."""
+def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
+    """Median seconds of one rfft2 of the goal's 1440×2250 plane and of one frame channel padded for ``m``."""
+    ry, rx = min(m // 2, h - 1), min(m // 2, w - 1)
+    padded = (next_fast_len(h + 2 * ry), next_fast_len(w + 2 * rx))
+    unit_plane, frame_plane = torch.rand(*UNIT), torch.rand(h, w)
+    unit = _median_time(lambda: torch.fft.rfft2(unit_plane))
+    pad = _median_time(lambda: torch.fft.rfft2(frame_plane, s=padded), repeats=3)
+    return unit, pad, padded
+
+
+def _inputs(module: Glare, img: torch.Tensor):
+    """The convolution's inputs of the module's last call: stimulus ``(1, 4, H, W)`` and source mask."""
     info = module.last_info
-    stim = torch.cat(rgb_to_stimulus(image.double()), dim=-3)
-    y = module.adapt(image)[0]
-    mask = (y >= info.threshold).double()
-    src = stim * mask
-    glared = fft_convolve(src, info.psf.kernels.double()) + (stim - src)
-    expect = stim.sum(dim=(-2, -1)) - info.psf.outside.double() * src.sum(dim=(-2, -1))
-    return float(((glared.sum(dim=(-2, -1)) - expect).abs() / stim.sum(dim=(-2, -1))).max())
+    stim = mix_channels(module.response.rgb_to_stimulus.to(torch.float32), img * module.exposure)
+    mask = (module.adapt(img)[0] >= info.threshold).to(stim.dtype)
+    return stim, mask
 
 
-def run(quick: bool, rounds: int) -> tuple[list[dict], dict]:
-    h, w = (270, 480) if quick else (1080, 1920)
-    kwargs = dict(max_wavelengths=3, max_pupil_size=128, max_window=15) if quick else {}
-    img = frame(h, w)
+def errors(module: Glare, img: torch.Tensor, fov: float, kwargs: dict) -> dict:
+    """Display and energy errors of the cached frame's convolution against the full-resolution ones."""
+    info = module.last_info
+    psf = info.psf
+    plain = dataclasses.replace(psf, info={k: v for k, v in psf.info.items() if k != "tail"})  # no split
+    same = dict(kwargs, ref_white=info.ref_white, progress=False)
+
+    def display(p, dtype):
+        g = Glare(fov, **same).to(dtype)
+        return g(img.to(dtype), psf=p.to(dtype=dtype), threshold=info.threshold).double()
+
+    split, full32, full64 = display(psf, torch.float32), display(plain, torch.float32), display(plain, torch.float64)
+    stim, mask = _inputs(module, img)
+    ours = add_glare(stim, psf, mask).double().sum((-2, -1))
+    truth = add_glare(stim.double(), plain.to(dtype=torch.float64), mask.double()).sum((-2, -1))
+    src = (stim * mask).double().sum((-2, -1))
+    conv = module.plans.kernels.entries
+    used = next(iter(conv.values()))[1] if conv else None
+    out = {"split": str(used.split) if isinstance(used, FarFieldConvolution) else "none (full resolution)",
+           "energy": float(((ours - truth).abs() / src).max())}
+    for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64)):
+        d = (x - ref).abs().amax(-3)
+        out[f"max_{name}"] = float(d.max()) * 255
+        out[f"over_{name}"] = int((d > 1 / 255).sum())
+    return out
+
+
+def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
     tmp = Path(tempfile.mkdtemp(prefix="torchglare-pipeline-cost-"))
     old_env = os.environ.get("TORCHGLARE_CACHE")
-    rows, meta = [], {}
+    rows, metas = [], []
     try:
-        # warm-up: imports, colour-science tables, FFT plans (its own cache folder)
         os.environ["TORCHGLARE_CACHE"] = str(tmp / "warmup")
-        Glare(FOV, max_wavelengths=3, max_pupil_size=128, progress=False)(frame(h // 4, w // 4))
-        gc.freeze()  # the long-lived objects of the imports: measure()'s gc.collect() then skips them
-        outputs = {}
-        with tqdm(total=rounds * len(MODES), unit="call") as bar:
+        Glare(FOV, max_wavelengths=3, max_pupil_size=128, progress=False)(frame(135, 240))
+        gc.freeze()
+        for name, img, fov, kwargs in scenes(quick):
+            os.environ["TORCHGLARE_CACHE"] = str(tmp / name.split()[0])
+            module = Glare(fov, progress=False, **kwargs)
+            _, dt, peak, base, load = measure(lambda: module(img))
+            info = module.last_info
+            m = info.psf.out.size
+            print(f"{name}: uncached {dt:.1f} s ({info.timings})", flush=True)
+            rows.append(dict(scene=name, mode="uncached", total_s=dt, **{f"{k}_s": v for k, v in info.timings.items()},
+                             peak_mb=peak, load1=load))
+            stim, mask = _inputs(module, img)
             for rnd in range(rounds):
-                folder = tmp / f"round{rnd}"
-                os.environ["TORCHGLARE_CACHE"] = str(folder)
-                module = Glare(FOV, progress=False, **kwargs)
-                for mode in MODES:
-                    bar.set_description(f"round {rnd + 1}: {mode}")
-                    if mode == "disk cache":
-                        module = Glare(FOV, progress=False, **kwargs)
-                    out, dt, peak, base, load = measure(lambda: module(img))
-                    info = module.last_info
-                    m = info.psf.out.size
-                    unit1, unit4, padded = fft_unit(h, w, m)
-                    ref = outputs.setdefault("uncached", out) if mode == "uncached" and rnd == 0 else outputs["uncached"]
-                    row = dict(round=rnd + 1, mode=mode, total_s=dt, **{f"{k}_s": v for k, v in info.timings.items()},
-                               rfft2_ms=unit1 * 1e3, rfft2_4ch_ms=unit4 * 1e3, peak_mb=peak, peak_over_base_mb=peak - base,
-                               diff_vs_uncached=float((out - ref).abs().max()), load1=load)
-                    for k in ("total", "plan", "psf", "convolve", "response"):
-                        row[f"{k}_x_fft"] = row[f"{k}_s"] / unit1
-                    rows.append(row)
-                    bar.update(1)
-                if rnd == 0:
-                    plan = module.last_info.plan
-                    psf = module.last_info.psf
-                    bar.set_description("float64 reference")
-                    # the same PSF and the same reference white (the automatic one depends on the plan)
-                    same = dict(kwargs, ref_white=module.last_info.ref_white)
-                    ref64 = Glare(FOV, progress=False, **same).double()(img.double(), psf=psf)
-                    err64 = float((outputs["uncached"].double() - ref64).abs().max())
-                    meta = dict(shape=tuple(img.shape), padded=padded, kernel=m, plan=plan.summary(),
-                                sources=int(module.last_info.source_pixels), adaptation=module.last_info.adaptation,
-                                threshold=module.last_info.threshold, pupil_mm=plan.eye.pupil_radius * 1e3,
-                                err64=err64, energy=energy_balance(img, module), wavelengths=plan.wavelength_count,
-                                grid=plan.grid.size, supersample=plan.supersample, computed=plan.out.size)
-        for r in rows:
-            r["err_vs_float64"] = meta["err64"]
+                _, dt, peak, base, load = measure(lambda: module(img))
+                row = dict(scene=name, mode="cached", round=rnd + 1, total_s=dt,
+                           **{f"{k}_s": v for k, v in module.last_info.timings.items()}, peak_mb=peak, load1=load)
+                t0 = time.perf_counter()
+                add_glare(stim, info.psf.kernels, mask)  # today's: full resolution, spectrum per call
+                row["convolve_full_s"] = time.perf_counter() - t0
+                unit, pad, padded = units(*img.shape[-2:], m)
+                row.update(unit_ms=unit * 1e3, padded_ms=pad * 1e3)
+                for k in STAGES + ("convolve_full",):
+                    row[f"{k}_x"] = row[f"{k}_s"] / unit
+                rows.append(row)
+                print(f"  round {rnd + 1}: {dt:.3f} s, {row['total_x']:.1f} units; convolve {row['convolve_s']:.3f} s "
+                      f"(full resolution {row['convolve_full_s']:.3f} s), unit {unit * 1e3:.1f} ms, load {load:.2f}", flush=True)
+            meta = dict(scene=name, shape=tuple(img.shape), kernel=m, computed=info.plan.out.size, padded=padded,
+                        sources=int(info.source_pixels), threshold=info.threshold, adaptation=info.adaptation,
+                        pupil_mm=info.plan.eye.pupil_radius * 1e3, grid=info.plan.grid.size,
+                        wavelengths=info.plan.wavelength_count, supersample=info.plan.supersample)
+            meta.update(errors(module, img, fov, kwargs))
+            print(f"  errors: {meta}", flush=True)
+            metas.append(meta)
+            del module
+            gc.collect()
     finally:
         if old_env is None:
             os.environ.pop("TORCHGLARE_CACHE", None)
         else:
             os.environ["TORCHGLARE_CACHE"] = old_env
-    return rows, meta
+    return rows, metas
 
 
-COLS = ("round", "mode", "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "rfft2_ms", "rfft2_4ch_ms", "total_x_fft",
-        "plan_x_fft", "psf_x_fft", "convolve_x_fft", "response_x_fft", "peak_mb", "peak_over_base_mb", "diff_vs_uncached",
-        "err_vs_float64", "load1")
+COLS = ("scene", "mode", "round", "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "convolve_full_s", "unit_ms",
+        "padded_ms", "total_x", "plan_x", "convolve_x", "response_x", "convolve_full_x", "peak_mb", "load1")
 
 
-def write(out_dir: Path, rows: list[dict], meta: dict, header: str) -> str:
+def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> str:
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "pipeline_cost.csv", "w", newline="") as f:
         wr = csv.DictWriter(f, fieldnames=COLS, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows)
-    b, _, hh, ww = meta["shape"]
-    lines = ["# Glare on a frame: end-to-end cost by stage", "", header, "",
-             f"Frame {b}×3×{hh}×{ww} float32 (procedural night scene: background 0.3–3 cd/m², {len(SOURCES)} white sources "
-             f"1e4–1e5 cd/m²; {meta['sources']} source pixels above the threshold {meta['threshold']:.3g} cd/m², adaptation "
-             f"{meta['adaptation']:.3g} cd/m², pupil radius {meta['pupil_mm']:.3g} mm). `Glare(field_of_view=60°)`, defaults. "
-             f"Kernel {meta['kernel']}² px ({meta['computed']}² computed" +
-             (", the smooth ensemble-mean tail beyond" if meta['kernel'] > meta['computed'] else "") +
-             f"; N = {meta['grid']}, K = {meta['wavelengths']}, s = {meta['supersample']}); the "
-             f"convolution pads to {meta['padded'][0]}×{meta['padded'][1]}. Unit: one `torch.fft.rfft2` of one channel at "
-             "that size, median of 7, timed in the same round right after the call (its 4-channel stimulus stack: the "
-             "rfft2 4ch column).", "",
-             f"Errors: each output against the round's-first uncached output ('Δ uncached', the cache is exact when 0) "
-             f"and against a float64 run of the same pipeline with the same PSF: max |Δ display| = {meta['err64']:.2g} "
-             f"(display values in [0, 1]; {meta['err64'] * 255:.2g} of an 8-bit step). Energy balance of the "
-             f"convolution (float64): max over L, M, S, rod of |Σ out − (Σ in − outside·Σ sources)| / Σ in = "
-             f"{meta['energy']:.2g}.", "",
-             "Each round runs uncached, disk cache, in memory. On this shared 2-core machine a 2-thread op stalls "
-             "whenever another process holds a core, so one call can take several times another; the best of the "
-             "rounds (each stage and the FFT unit taken at their fastest, ratios of those) is the reproducible figure, "
-             "the median shows what a loaded machine gives.", ""]
-    for label, pick in (("Best of the rounds", min), ("Median of the rounds", statistics.median)):
-        lines += [f"{label}:", "",
-                  "| mode | total s | plan s | psf s | convolve s | response s | rfft2 ms | total ×fft | plan ×fft "
-                  "| psf ×fft | convolve ×fft | response ×fft | peak MiB | +MiB |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-        for mode in MODES:
-            sel = [r for r in rows if r["mode"] == mode]
-            v = {k: pick([r[k] for r in sel]) for k in COLS if k not in ("round", "mode")}
-            if pick is min:  # ratios of the fastest stage to the fastest unit
-                for k in ("total", "plan", "psf", "convolve", "response"):
-                    v[f"{k}_x_fft"] = v[f"{k}_s"] / (v["rfft2_ms"] * 1e-3)
-            lines.append(f"| {mode} | " + " | ".join(f"{v[k]:.3g}" for k in (
-                "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "rfft2_ms", "total_x_fft", "plan_x_fft",
-                "psf_x_fft", "convolve_x_fft", "response_x_fft", "peak_mb", "peak_over_base_mb")) + " |")
-        lines.append("")
-    lines += ["Every call:", "", "| round | mode | total s | plan s | psf s | convolve s | response s | rfft2 ms "
-              "| rfft2 4ch ms | total ×fft | peak MiB | +MiB | Δ uncached | Δ float64 | load |",
-              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        lines.append(f"| {r['round']} | {r['mode']} | " + " | ".join(f"{r[k]:.3g}" for k in (
-            "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "rfft2_ms", "rfft2_4ch_ms", "total_x_fft", "peak_mb",
-            "peak_over_base_mb", "diff_vs_uncached", "err_vs_float64", "load1")) + " |")
-    lines += ["", "The plan of the frame's brightest source:", "", "```", meta["plan"], "```"]
+    lines = ["# Glare on a 1080p frame: cost of a cached frame by stage, and the far field's error", "", header, "",
+             f"Unit: one `torch.fft.rfft2` of a float32 {UNIT[0]}×{UNIT[1]} plane (issue 13's unit), median of 7, timed in "
+             "each round right after the call; 'rfft2 padded' is one channel of the frame at the padded size of the "
+             "full-resolution convolution. 'convolve (full res.)' is the convolution as it was before the split, timed in "
+             "the same round. On this shared 2-core machine one call can take several times another: the best of the rounds "
+             "(each column at its fastest, ratios of those) is the reproducible figure, the median what a loaded machine "
+             "gives.", ""]
+    for meta in metas:
+        sel = [r for r in rows if r["scene"] == meta["scene"] and r["mode"] == "cached"]
+        first = next(r for r in rows if r["scene"] == meta["scene"] and r["mode"] == "uncached")
+        lines += [f"## {meta['scene']}", "",
+                  f"Frame {meta['shape'][-1]}×{meta['shape'][-2]}: {meta['sources']} source pixels above "
+                  f"{meta['threshold']:.3g} cd/m², adaptation {meta['adaptation']:.3g} cd/m², pupil radius "
+                  f"{meta['pupil_mm']:.3g} mm; kernel {meta['kernel']}² ({meta['computed']}² computed from a "
+                  f"{meta['grid']}² pupil grid, K = {meta['wavelengths']}, s = {meta['supersample']}); full-resolution "
+                  f"convolution padded to {meta['padded'][0]}×{meta['padded'][1]}. Split: {meta['split']}. Uncached "
+                  f"call {first['total_s']:.1f} s (PSF {first['psf_s']:.1f} s).", "",
+                  "| cached frame | total s | plan s | convolve s | response s | convolve (full res.) s | unit ms "
+                  "| rfft2 padded ms | total ×unit | plan ×unit | convolve ×unit | response ×unit | convolve (full res.) ×unit "
+                  "| peak MiB | load |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for label, pick in (("best", min), ("median", statistics.median)):
+            v = {k: pick([r[k] for r in sel]) for k in COLS[3:]}
+            if pick is min:
+                for k in ("total", "plan", "convolve", "response", "convolve_full"):
+                    v[f"{k}_x"] = v[f"{k}_s"] / (v["unit_ms"] * 1e-3)
+            lines.append(f"| {label} of {len(sel)} | " + " | ".join(f"{v[k]:.3g}" for k in (
+                "total_s", "plan_s", "convolve_s", "response_s", "convolve_full_s", "unit_ms", "padded_ms", "total_x",
+                "plan_x", "convolve_x", "response_x", "convolve_full_x", "peak_mb", "load1")) + " |")
+        lines += ["", "Errors of the cached frame's output (max over pixels and RGB of |Δ display|, in 1/255 of display "
+                  "white; pixels more than 1/255 off):", "",
+                  "| against | max Δ ×255 | pixels > 1/255 |", "|---|---:|---:|",
+                  f"| full resolution, float32 (today's) | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
+                  f"| full resolution, float64 | {meta['max_vs_full64']:.3g} | {meta['over_vs_full64']} |",
+                  f"| (today's float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
+                  "", f"Energy of the convolution per channel against the full-resolution float64 one: max |Δ Σ| / Σ sources "
+                  f"= {meta['energy']:.2g}.", ""]
     text = "\n".join(lines) + "\n"
     (out_dir / "pipeline_cost.md").write_text(text)
     return text
@@ -218,8 +253,8 @@ def write(out_dir: Path, rows: list[dict], meta: dict, header: str) -> str:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="a 480×270 frame and a capped plan, one round (smoke run)")
-    ap.add_argument("--rounds", type=int, default=None, help="rounds of the three modes (default 5, --quick 1)")
+    ap.add_argument("--quick", action="store_true", help="480×270 frames and capped plans, one round (smoke run)")
+    ap.add_argument("--rounds", type=int, default=None, help="cached rounds per scene (default 5, --quick 1)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
@@ -229,13 +264,13 @@ def main(argv=None) -> None:
     torch.manual_seed(0)
     load0 = os.getloadavg()
     t0 = time.perf_counter()
-    rows, meta = run(args.quick, rounds)
+    rows, metas = run(args.quick, rounds)
     load1 = os.getloadavg()
-    header = (f"{machine()}. Wall clock{' (--quick: small frame, capped plan, not meaningful)' if args.quick else ''}; load "
-              f"average (1/5/15 min) {load0[0]:.2f}/{load0[1]:.2f}/{load0[2]:.2f} at the start, "
+    header = (f"{machine()}. Wall clock{' (--quick: small frames, capped plans, not meaningful)' if args.quick else ''}; "
+              f"load average (1/5/15 min) {load0[0]:.2f}/{load0[1]:.2f}/{load0[2]:.2f} at the start, "
               f"{load1[0]:.2f}/{load1[1]:.2f}/{load1[2]:.2f} at the end; the run took {time.perf_counter() - t0:.0f} s. "
               "Command: `python -m benchmarks.pipeline_cost" + (" --quick" if args.quick else "") + "`.")
-    print(write(args.out, rows, meta, header))
+    print(write(args.out, rows, metas, header))
 
 
 if __name__ == "__main__":

@@ -56,13 +56,13 @@ def test_pipeline_cost_quick(tmp_path):
     for name in ("pipeline_cost.md", "pipeline_cost.csv"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     rows = read_csv(out / "pipeline_cost.csv")
-    assert [r["mode"] for r in rows] == ["uncached", "disk cache", "in memory"]
-    for col in ("total_s", "plan_s", "psf_s", "convolve_s", "response_s", "rfft2_ms", "total_x_fft", "convolve_x_fft",
-                "peak_mb", "peak_over_base_mb", "err_vs_float64"):
-        assert all(np.isfinite(float(r[col])) for r in rows), col
-    assert all(float(r["diff_vs_uncached"]) == 0.0 for r in rows)  # the cache returns the same PSF
-    assert float(rows[0]["err_vs_float64"]) < 0.02  # display values in [0, 1]
-    assert "Energy balance" in (out / "pipeline_cost.md").read_text()
+    assert [(r["scene"], r["mode"]) for r in rows] == [("night (demo)", "uncached"), ("night (demo)", "cached"),
+                                                       ("procedural", "uncached"), ("procedural", "cached")]
+    for col in ("total_s", "plan_s", "convolve_s", "response_s", "convolve_full_s", "unit_ms", "total_x", "peak_mb"):
+        assert all(np.isfinite(float(r[col])) for r in rows if r["mode"] == "cached"), col
+    text = (out / "pipeline_cost.md").read_text()
+    assert "Split(radius=" in text  # the demo's night scene takes the multi-resolution far field
+    assert "| full resolution, float64 |" in text and "Energy of the convolution" in text
 
 
 def test_dense_reference_is_the_trapezoid_on_the_union():
