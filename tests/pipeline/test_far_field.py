@@ -49,19 +49,29 @@ SPLIT = ff.Split(24, 16, 2)
 def test_tent_splat_and_interpolation_are_adjoint_and_keep_light():
     g = torch.Generator().manual_seed(0)
     for s in (2, 4, 8):
-        w = ff._tent(s, torch.float64, None)
-        assert torch.allclose(w.sum(-1), torch.ones(s, dtype=torch.float64))  # a partition of unity
-        x = torch.rand(3, 8 * s, dtype=torch.float64, generator=g)
-        y = torch.rand(3, 10, dtype=torch.float64, generator=g)
-        nodes = ff._splat(x, w, -1)
-        assert nodes.shape[-1] == 10 and torch.isclose(nodes.sum(), x.sum(), rtol=1e-14)
-        # centroid kept: Σ node position × light = Σ pixel position × light (node I at s·I + (s − 1)/2)
-        pos_nodes = s * (torch.arange(10, dtype=torch.float64) - 1) + (s - 1) / 2
-        pos_pixels = torch.arange(8 * s, dtype=torch.float64)
-        assert torch.allclose((nodes * pos_nodes).sum(-1), (x * pos_pixels).sum(-1), rtol=1e-12)
-        assert torch.isclose((nodes * y).sum(), (x * ff._interpolate(y, w, -1)).sum(), rtol=1e-13)
-        flat = ff._interpolate(torch.full((1, 10), 2.5, dtype=torch.float64), w, -1)
-        assert torch.allclose(flat, torch.full_like(flat, 2.5))
+        t = ff._tent(s, torch.float64, None)
+        assert torch.allclose(t[:s] + t[s:], torch.ones(s, dtype=torch.float64))  # a partition of unity
+        x = torch.rand(2, 3, 4 * s, 6 * s, dtype=torch.float64, generator=g)
+        y = torch.rand(2, 3, 6, 8, dtype=torch.float64, generator=g)
+        nodes = ff._splat(x, t)
+        assert nodes.shape == (2, 3, 6, 8)
+        assert torch.allclose(nodes.sum((-2, -1)), x.sum((-2, -1)), rtol=1e-14)
+        # centroid kept: Σ node position × light = Σ pixel position × light (node I at s·(I − 1) + (s − 1)/2)
+        pos_nodes = s * (torch.arange(8, dtype=torch.float64) - 1) + (s - 1) / 2
+        pos_pixels = torch.arange(6 * s, dtype=torch.float64)
+        assert torch.allclose((nodes * pos_nodes).sum((-2, -1)), (x * pos_pixels).sum((-2, -1)), rtol=1e-12)
+        assert torch.isclose((nodes * y).sum(), (x * ff._interpolate(y, t)).sum(), rtol=1e-13)
+        flat = ff._interpolate(torch.full((1, 6, 8), 2.5, dtype=torch.float64), t)
+        assert flat.shape == (1, 4 * s, 6 * s) and torch.allclose(flat, torch.full_like(flat, 2.5))
+        # a lone pixel goes to its 4 nearest nodes with the bilinear weights
+        one = torch.zeros(1, 2 * s, 2 * s, dtype=torch.float64)
+        one[0, 0, s - 1] = 1.0  # row 0: above block 0's centre (node row 1); column s − 1: right of it
+        w = ff._splat(one, t)[0]
+        u = (s - 1) / 2 / s  # the pixel's distance from node (1, 1), in blocks, along rows and columns
+        assert torch.isclose(w[1, 1], torch.tensor((1 - u) ** 2, dtype=torch.float64))
+        assert torch.isclose(w[0, 2], torch.tensor(u * u, dtype=torch.float64))  # the ghost row, next column
+        assert torch.isclose(w[0, 1], torch.tensor(u * (1 - u), dtype=torch.float64))
+        assert torch.isclose(w.sum(), torch.tensor(1.0, dtype=torch.float64))
 
 
 def test_coarse_kernel_keeps_the_light_exactly():

@@ -14,11 +14,12 @@ cosine to 0 at ``r₁ = r₀ + F``) and ``K_far = K − K_near``, so no light is
   (variance ``s²/2`` per axis) and shifted by nothing;
 * the near field is zeroed where no source lies within ``r₁`` (:func:`source_support`: it holds only
   the FFT's round-off there);
-* everything is computed in float64 and returned in the sources' dtype: in float32 the FFT's
-  round-off, about 1e-7 of the brightest source's light at every pixel within reach, shows on dark
-  pixels next to headlights (up to 9.5/255 of display white on the demo's night scene with the
-  full-resolution float32 convolution, ``benchmarks/pipeline_cost.py``); the near field's FFT is
-  small enough to afford float64;
+* the near field's FFT is computed in float64 (the rest in the kernels' dtype), the result returned
+  in the sources' dtype: in float32 its round-off, about 1e-7 of the brightest source's light at
+  every pixel within reach, shows on dark pixels next to headlights (9.5/255 of display white on
+  the demo's night scene with the full-resolution float32 convolution, 0.63/255 with the split,
+  ``benchmarks/pipeline_cost.py``); the far kernel holds no peak, and its coarse FFT's round-off
+  stays far below that in float32;
 * the far field is then scaled, per image and channel, to the light that the full-resolution
   ``K_far`` puts on the image (``Σ_p S(p)·A(p)``, ``A`` from the kernel's summed-area table), so
   each channel's total is that of :func:`fft_convolve` to round-off.
@@ -108,28 +109,40 @@ def choose_split(size: int, height: int, width: int, smooth_from: int, slope: fl
 
 
 def _tent(s: int, dtype, device) -> torch.Tensor:
-    """``(s, 3)`` bilinear weights of the pixels of a block on the previous, own and next node (block centres)."""
-    u = torch.arange(s, dtype=torch.float64) - (s - 1) / 2
-    w = torch.stack([(-u).clamp_min(0) / s, 1 - u.abs() / s, u.clamp_min(0) / s], dim=-1)
-    return w.to(dtype=dtype, device=device)
+    """``(2s,)`` bilinear (tent) weights ``1 − |u|/s`` of the pixels at offsets ``u = ±½, ±3/2, …`` from a
+    node at the centre of an ``s × s`` block (``s`` even): the weights of the 2s pixels it shares."""
+    u = torch.arange(2 * s, dtype=torch.float64) - (2 * s - 1) / 2
+    return (1 - u.abs() / s).to(dtype=dtype, device=device)
 
 
-def _splat(x: torch.Tensor, w: torch.Tensor, dim: int) -> torch.Tensor:
-    """Bilinear splat of ``x`` along ``dim`` (length a multiple of s) onto ``n/s + 2`` nodes (a ghost at each end)."""
-    x = x.movedim(dim, -1)
-    s = w.shape[0]
-    parts = x.reshape(*x.shape[:-1], x.shape[-1] // s, s) @ w  # (..., n/s, 3)
-    nodes = F.pad(parts[..., 1], (1, 1)) + F.pad(parts[..., 0], (0, 2)) + F.pad(parts[..., 2], (2, 0))
-    return nodes.movedim(-1, dim)
+def _splat(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Bilinear splat of ``x`` (``(*, H, W)``, sides multiples of s) onto the ``(H/s + 2) × (W/s + 2)``
+    nodes at the blocks' centres (a ghost row and column of nodes beyond each border): a strided
+    convolution with the tent, separably.
+
+    Shape:
+        ``(*, H, W)`` → ``(*, H/s + 2, W/s + 2)``.
+    """
+    s = t.numel() // 2
+    lead, (h, w) = x.shape[:-2], x.shape[-2:]
+    y = F.pad(x.reshape(-1, 1, h, w), (3 * s // 2,) * 4)
+    y = F.conv2d(y, t.reshape(1, 1, -1, 1), stride=(s, 1))
+    y = F.conv2d(y, t.reshape(1, 1, 1, -1), stride=(1, s))
+    return y.reshape(*lead, h // s + 2, w // s + 2)
 
 
-def _interpolate(y: torch.Tensor, w: torch.Tensor, dim: int) -> torch.Tensor:
-    """Bilinear interpolation from nodes to pixels along ``dim``: the adjoint of :func:`_splat`."""
-    y = y.movedim(dim, -1)
-    s = w.shape[0]
-    three = torch.stack([y[..., :-2], y[..., 1:-1], y[..., 2:]], dim=-1)  # (..., n/s, 3)
-    x = (three @ w.T).reshape(*y.shape[:-1], (y.shape[-1] - 2) * s)
-    return x.movedim(-1, dim)
+def _interpolate(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Bilinear interpolation from the nodes to the pixels: the adjoint of :func:`_splat`.
+
+    Shape:
+        ``(*, n + 2, m + 2)`` → ``(*, s·n, s·m)``.
+    """
+    s = t.numel() // 2
+    lead, (hn, wn) = y.shape[:-2], y.shape[-2:]
+    x = F.conv_transpose2d(y.reshape(-1, 1, hn, wn), t.reshape(1, 1, -1, 1), stride=(s, 1))
+    x = F.conv_transpose2d(x, t.reshape(1, 1, 1, -1), stride=(1, s))
+    p = 3 * s // 2
+    return x[..., p : p + s * (hn - 2), p : p + s * (wn - 2)].reshape(*lead, s * (hn - 2), s * (wn - 2))
 
 
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
@@ -183,6 +196,8 @@ class FarFieldConvolution:
         c = m // 2
         self.height, self.width, self.split = int(height), int(width), split
         s = split.factor
+        if s % 2:
+            raise ValueError(f"the far field's factor must be even, got {s}")
         k64 = kernels.detach().double()
         coords = torch.arange(m, dtype=torch.float64, device=kernels.device) - c
         rho = torch.sqrt(coords[:, None] ** 2 + coords[None, :] ** 2)
@@ -192,7 +207,7 @@ class FarFieldConvolution:
         far = k64 * (1 - keep)  # K − K_near: the two parts sum to K exactly
         self.near = KernelSpectrum(near, self.height, self.width)
         self.rows, self.cols = -(-self.height // s) * s, -(-self.width // s) * s  # padded to whole blocks
-        self.coarse = KernelSpectrum(_coarse_kernel(far, s), self.rows // s + 2, self.cols // s + 2)
+        self.coarse = KernelSpectrum(_coarse_kernel(far, s).to(kernels.dtype), self.rows // s + 2, self.cols // s + 2)
         self.on_image = _on_image(far, self.height, self.width)
         self.tent = _tent(s, torch.float64, kernels.device)
 
@@ -201,21 +216,20 @@ class FarFieldConvolution:
         return self.near.nbytes + self.coarse.nbytes + self.on_image.numel() * self.on_image.element_size()
 
     def far_field(self, sources: torch.Tensor) -> torch.Tensor:
-        """The far field alone (float64), before its light is scaled to the full-resolution one's."""
+        """The far field alone (in the kernels' dtype), before its light is scaled to the full-resolution one's."""
         h, w = self.height, self.width
-        x = F.pad(sources.double(), (0, self.cols - w, 0, self.rows - h))
-        nodes = _splat(_splat(x, self.tent, -1), self.tent, -2)
-        spread = self.coarse(nodes)
-        return _interpolate(_interpolate(spread, self.tent, -2), self.tent, -1)[..., :h, :w]
+        t = self.tent.to(sources.dtype)
+        nodes = _splat(F.pad(sources, (0, self.cols - w, 0, self.rows - h)), t)
+        return _interpolate(self.coarse(nodes.to(self.coarse.dtype)).to(sources.dtype), t)[..., :h, :w]
 
     def __call__(self, sources: torch.Tensor) -> torch.Tensor:
         if sources.shape[-2:] != (self.height, self.width):
             raise ValueError(f"prepared for {self.height}×{self.width} images, got {tuple(sources.shape[-2:])}")
         x = sources.double()
-        far = self.far_field(x)
+        far = self.far_field(sources)
         target = (x * self.on_image).sum((-2, -1), keepdim=True)
-        got = far.sum((-2, -1), keepdim=True)
+        got = far.double().sum((-2, -1), keepdim=True)
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
         # the near field is exactly 0 beyond r₁ from every source: only the FFT's round-off is zeroed there
-        support = source_support(x.detach().abs().amax(-3, keepdim=True), 2 * self.split.outer + 1)
-        return (self.near(x) * support + far * scale).to(sources.dtype)
+        support = source_support(sources.detach().abs().amax(-3, keepdim=True), 2 * self.split.outer + 1)
+        return (self.near(x) * support.double() + far.double() * scale).to(sources.dtype)
