@@ -122,7 +122,7 @@ def test_a_bug_in_the_far_field_would_show():
     x = _sources(H, W)
     ref = fft_convolve(x, k)
     op = ff.FarFieldConvolution(k, H, W, SPLIT)
-    near = op.near(x) * ff.source_support(x.abs().amax(-3, keepdim=True), 2 * SPLIT.outer + 1)
+    near = op.near(x)
     shifted = near + torch.roll(op(x) - near, 1, -1)
     assert float(((shifted - ref).abs() / ref.abs()).max()) > 0.02
 

@@ -12,8 +12,6 @@ cosine to 0 at ``r₁ = r₀ + F``) and ``K_far = K − K_near``, so no light is
   ``K_far`` tent-filtered and sampled every ``s`` pixels (its sum kept exactly), and interpolated
   back bilinearly (the adjoint of the splat), so the far field is ``K_far`` blurred by three tents
   (variance ``s²/2`` per axis) and shifted by nothing;
-* the near field is zeroed where no source lies within ``r₁`` (:func:`source_support`: it holds only
-  the FFT's round-off there);
 * the near field's FFT is computed in float64 (the rest in the kernels' dtype), the result returned
   in the sources' dtype: in float32 its round-off, about 1e-7 of the brightest source's light at
   every pixel within reach, shows on dark pixels next to headlights (9.5/255 of display white on
@@ -40,7 +38,6 @@ import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
 from .convolve import KernelSpectrum
-from .support import source_support
 
 __all__ = ["Split", "choose_split", "FarFieldConvolution", "tail_slope"]
 
@@ -208,7 +205,7 @@ class FarFieldConvolution:
         self.near = KernelSpectrum(near, self.height, self.width)
         self.rows, self.cols = -(-self.height // s) * s, -(-self.width // s) * s  # padded to whole blocks
         self.coarse = KernelSpectrum(_coarse_kernel(far, s).to(kernels.dtype), self.rows // s + 2, self.cols // s + 2)
-        self.on_image = _on_image(far, self.height, self.width)
+        self.on_image = _on_image(far, self.height, self.width).to(kernels.dtype)
         self.tent = _tent(s, torch.float64, kernels.device)
 
     @property
@@ -225,11 +222,8 @@ class FarFieldConvolution:
     def __call__(self, sources: torch.Tensor) -> torch.Tensor:
         if sources.shape[-2:] != (self.height, self.width):
             raise ValueError(f"prepared for {self.height}×{self.width} images, got {tuple(sources.shape[-2:])}")
-        x = sources.double()
         far = self.far_field(sources)
-        target = (x * self.on_image).sum((-2, -1), keepdim=True)
-        got = far.double().sum((-2, -1), keepdim=True)
+        target = (sources * self.on_image.to(sources.dtype)).sum((-2, -1), keepdim=True, dtype=torch.float64)
+        got = far.sum((-2, -1), keepdim=True, dtype=torch.float64)
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
-        # the near field is exactly 0 beyond r₁ from every source: only the FFT's round-off is zeroed there
-        support = source_support(sources.detach().abs().amax(-3, keepdim=True), 2 * self.split.outer + 1)
-        return (self.near(x) * support.double() + far.double() * scale).to(sources.dtype)
+        return self.near(sources.double()).to(sources.dtype) + far * scale.to(sources.dtype)
