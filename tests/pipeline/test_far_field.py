@@ -203,3 +203,15 @@ def test_glare_keeps_the_prepared_convolution_and_energy():
     ref = fft_convolve(stim * w, psf.kernels) + stim * (1 - w)
     assert torch.allclose(out.sum((-2, -1)), ref.sum((-2, -1)), rtol=1e-12)
     assert float((out - ref).abs().max() / ref.abs().max()) < 1e-3
+
+
+def test_only_a_smooth_tail_is_split():
+    from types import SimpleNamespace
+
+    from torchglare.pipeline.sources import _smooth_from
+
+    assert _smooth_from(SimpleNamespace(info={"tail": {"size": 383, "computed": 15}})) == 8
+    assert _smooth_from(SimpleNamespace(info={})) is None  # no tail: the whole kernel is computed
+    # the fovea depiction continues the needles into the tail: not smooth
+    assert _smooth_from(SimpleNamespace(info={"tail": {"size": 383, "computed": 15}, "depiction": {"mode": "fovea"}})) is None
+    assert _smooth_from(None) is None
