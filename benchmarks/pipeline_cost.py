@@ -12,7 +12,7 @@ Two scenes (linear sRGB, cd/m²):
 
 Each scene: one uncached call (a fresh on-disk cache folder: plan, spectral PSF, convolution,
 response), then ``R`` rounds of the cached frame (the same module called again: the PSF, the plan
-and the kernels' spectra in memory), each stage (``Glare.last_info.timings``) in seconds and as a
+and the kernels' spectra in memory), each stage (the call's ``GlareInfo.timings``) in seconds and as a
 ratio to the unit, timed in the same round right after the call:
 
 * **unit**: one ``torch.fft.rfft2`` of one float32 channel of 1440×2250 (the unit of issue 13's goal,
@@ -95,6 +95,14 @@ def scenes(quick: bool) -> list[tuple[str, torch.Tensor, float, dict]]:
     return [("night (demo)", night.image[None], night.field_of_view, demo), ("procedural", frame(h, w), FOV, capped)]
 
 
+def call(module: Glare, img: torch.Tensor, **kw):
+    """``(display, info)`` of one call: ``forward_info`` where the module has it, else ``last_info``."""
+    if hasattr(type(module), "forward_info"):
+        return module.forward_info(img, **kw)
+    out = module(img, **kw)
+    return out, module.last_info
+
+
 def _median_time(fn, repeats: int = 7) -> float:
     fn()
     times = []
@@ -115,27 +123,25 @@ def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
     return unit, pad, padded
 
 
-def _inputs(module: Glare, img: torch.Tensor):
-    """The convolution's inputs of the module's last call: stimulus ``(1, 4, H, W)`` and source mask."""
-    info = module.last_info
+def _inputs(module: Glare, img: torch.Tensor, info):
+    """The convolution's inputs of the call ``info`` tells of: stimulus ``(1, 4, H, W)`` and source mask."""
     stim = mix_channels(module.response.rgb_to_stimulus.to(torch.float32), img * module.exposure)
     mask = (module.adapt(img)[0] >= info.threshold).to(stim.dtype)
     return stim, mask
 
 
-def errors(module: Glare, img: torch.Tensor, fov: float, kwargs: dict) -> dict:
+def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> dict:
     """Display and energy errors of the cached frame's convolution against the full-resolution ones."""
-    info = module.last_info
     psf = info.psf
     plain = dataclasses.replace(psf, info={k: v for k, v in psf.info.items() if k != "tail"})  # no split
     same = dict(kwargs, ref_white=info.ref_white, progress=False)
 
     def display(p, dtype):
         g = Glare(fov, **same).to(dtype)
-        return g(img.to(dtype), psf=p.to(dtype=dtype), threshold=info.threshold).double()
+        return call(g, img.to(dtype), psf=p.to(dtype=dtype), threshold=info.threshold)[0].double()
 
     split, full32, full64 = display(psf, torch.float32), display(plain, torch.float32), display(plain, torch.float64)
-    stim, mask = _inputs(module, img)
+    stim, mask = _inputs(module, img, info)
     ours = add_glare(stim, psf, mask).double().sum((-2, -1))
     truth = add_glare(stim.double(), plain.to(dtype=torch.float64), mask.double()).sum((-2, -1))
     src = (stim * mask).double().sum((-2, -1))
@@ -161,17 +167,16 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
         for name, img, fov, kwargs in scenes(quick):
             os.environ["TORCHGLARE_CACHE"] = str(tmp / name.split()[0])
             module = Glare(fov, progress=False, **kwargs)
-            _, dt, peak, base, load = measure(lambda: module(img))
-            info = module.last_info
+            (_, info), dt, peak, base, load = measure(lambda: call(module, img))
             m = info.psf.out.size
             print(f"{name}: uncached {dt:.1f} s ({info.timings})", flush=True)
             rows.append(dict(scene=name, mode="uncached", total_s=dt, **{f"{k}_s": v for k, v in info.timings.items()},
                              peak_mb=peak, load1=load))
-            stim, mask = _inputs(module, img)
+            stim, mask = _inputs(module, img, info)
             for rnd in range(rounds):
-                _, dt, peak, base, load = measure(lambda: module(img))
+                (_, cached), dt, peak, base, load = measure(lambda: call(module, img))
                 row = dict(scene=name, mode="cached", round=rnd + 1, total_s=dt,
-                           **{f"{k}_s": v for k, v in module.last_info.timings.items()}, peak_mb=peak, load1=load)
+                           **{f"{k}_s": v for k, v in cached.timings.items()}, peak_mb=peak, load1=load)
                 t0 = time.perf_counter()
                 add_glare(stim, info.psf.kernels, mask)  # today's: full resolution, spectrum per call
                 row["convolve_full_s"] = time.perf_counter() - t0
@@ -186,7 +191,7 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
                         sources=int(info.source_pixels), threshold=info.threshold, adaptation=info.adaptation,
                         pupil_mm=info.plan.eye.pupil_radius * 1e3, grid=info.plan.grid.size,
                         wavelengths=info.plan.wavelength_count, supersample=info.plan.supersample)
-            meta.update(errors(module, img, fov, kwargs))
+            meta.update(errors(module, cached, img, fov, kwargs))
             print(f"  errors: {meta}", flush=True)
             metas.append(meta)
             del module

@@ -89,13 +89,14 @@ def test_coarse_kernel_keeps_the_light_exactly():
 
 
 def test_on_image_fractions_against_direct_sums():
-    k = _kernel(2 * max(7, 9) - 1)
-    a = ff._on_image(k, 7, 9)
-    m = k.shape[-1]
-    for py, px in ((0, 0), (3, 4), (6, 8), (2, 7)):
-        rows = slice(m // 2 - py, m // 2 - py + 7)
-        cols = slice(m // 2 - px, m // 2 - px + 9)
-        assert torch.allclose(a[:, py, px], k[:, rows, cols].sum((-2, -1)), rtol=1e-13)
+    for m in (2 * max(7, 9) - 1, 5, 31):  # as wide as can reach, narrower than the image, wider
+        k = _kernel(m)
+        a = ff._on_image(k, 7, 9)
+        c = m // 2
+        for py, px in ((0, 0), (3, 4), (6, 8), (2, 7)):
+            rows = slice(max(0, c - py), max(0, min(m, c - py + 7)))
+            cols = slice(max(0, c - px), max(0, min(m, c - px + 9)))
+            assert torch.allclose(a[:, py, px], k[:, rows, cols].sum((-2, -1)), rtol=1e-13, atol=1e-16)
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])

@@ -26,15 +26,16 @@ class KernelSpectrum:
     image. ``nbytes`` is the memory the spectrum holds.
 
     Shape:
-        ``kernel``: ``(C, M, M)`` or ``(*B, C, M, M)``; call with ``(*B, C, H, W)`` → ``(*B, C, H, W)``.
+        ``kernel``: ``(C, M, M)`` or ``(*B, C, M, M)`` (or ``(…, M_y, M_x)``, odd sides); call with
+        ``(*B, C, H, W)`` → ``(*B, C, H, W)``.
     """
 
     def __init__(self, kernel: torch.Tensor, height: int, width: int):
-        m = kernel.shape[-1]
+        cy, cx = kernel.shape[-2] // 2, kernel.shape[-1] // 2  # odd sides: centred (square or not)
         self.height, self.width = int(height), int(width)
         # kernel samples more than H − 1 rows (W − 1 columns) from the centre put no light on the image
-        self.ry, self.rx = min(m // 2, self.height - 1), min(m // 2, self.width - 1)
-        cropped = kernel[..., m // 2 - self.ry : m // 2 + self.ry + 1, m // 2 - self.rx : m // 2 + self.rx + 1]
+        self.ry, self.rx = min(cy, self.height - 1), min(cx, self.width - 1)
+        cropped = kernel[..., cy - self.ry : cy + self.ry + 1, cx - self.rx : cx + self.rx + 1]
         self.padded = (next_fast_len(self.height + 2 * self.ry), next_fast_len(self.width + 2 * self.rx))
         self.dtype, self.channels = kernel.dtype, kernel.shape[-3]
         self.spectrum = torch.fft.rfft2(cropped, s=self.padded)

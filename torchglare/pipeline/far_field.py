@@ -143,39 +143,41 @@ def _interpolate(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
 
 
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
-    """``K_c[D] = Σ_d t(d)·K(s·D + d) / s²`` (tent ``t`` of half-width s), ``D ∈ [−R, R]²``, ``R = c//s + 1``:
-    ``s²·Σ K_c = Σ K`` exactly (the tents are a partition of unity)."""
-    m = far.shape[-1]
-    c = m // 2
-    r = c // s + 1
-    pad = r * s + s - 1 - c
+    """``K_c[D] = Σ_d t(d)·K(s·D + d) / s²`` (tent ``t`` of half-width s), ``D ∈ [−R_y, R_y] × [−R_x, R_x]``,
+    ``R = c//s + 1`` per axis (``c`` the kernel's centre): ``s²·Σ K_c = Σ K`` exactly (the tents are a
+    partition of unity).
+
+    Shape:
+        ``(*, M_y, M_x)`` (odd sides) → ``(*, 2R_y + 1, 2R_x + 1)``.
+    """
+    my, mx = far.shape[-2:]
+    cy, cx = my // 2, mx // 2
+    r_y, r_x = cy // s + 1, cx // s + 1
+    pad_y, pad_x = r_y * s + s - 1 - cy, r_x * s + s - 1 - cx
     lead = far.shape[:-2]
-    x = F.pad(far.reshape(-1, 1, m, m), (pad, pad, pad, pad))
+    x = F.pad(far.reshape(-1, 1, my, mx), (pad_x, pad_x, pad_y, pad_y))
     t = (1 - torch.arange(-(s - 1), s, dtype=far.dtype, device=far.device).abs() / s) / s
     x = F.conv2d(x, t.reshape(1, 1, -1, 1), stride=(s, 1))
     x = F.conv2d(x, t.reshape(1, 1, 1, -1), stride=(1, s))
-    return x.reshape(*lead, 2 * r + 1, 2 * r + 1)
+    return x.reshape(*lead, 2 * r_y + 1, 2 * r_x + 1)
 
 
 def _on_image(far: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """``A(p) = Σ_{q in the image} K(q − p)``: the fraction of a source's light at pixel ``p`` that ``K``
-    puts on the image, from the kernel's summed-area table (float64).
+    puts on the image (float64): the kernel's row sums over each pixel's column range (a cumulative
+    sum along the rows), then their sums over its row range.
 
     Shape:
-        ``far``: ``(*, M, M)`` → ``(*, H, W)``.
+        ``far``: ``(*, M_y, M_x)`` (odd sides) → ``(*, H, W)``.
     """
-    m = far.shape[-1]
-    c = m // 2
-    sat = F.pad(far.double().cumsum(-1).cumsum(-2), (1, 0, 1, 0))  # sat[i, j] = Σ_{a<i, b<j} K[a, b]
-    py = torch.arange(height, device=far.device)
-    px = torch.arange(width, device=far.device)
-    lo_y, hi_y = (c - py).clamp(0, m), (c + height - py).clamp(0, m)
-    lo_x, hi_x = (c - px).clamp(0, m), (c + width - px).clamp(0, m)
-
-    def at(iy, ix):
-        return sat.index_select(-2, iy).index_select(-1, ix)
-
-    return at(hi_y, hi_x) - at(lo_y, hi_x) - at(hi_y, lo_x) + at(lo_y, lo_x)
+    cy, cx = far.shape[-2] // 2, far.shape[-1] // 2
+    py, px = max(0, height - 1 - cy), max(0, width - 1 - cx)  # zeros out to the offsets an image can have
+    k = F.pad(far.double(), (px, px, py, py))
+    cy, cx = cy + py, cx + px
+    cs = F.pad(k.cumsum(-1), (1, 0))  # cs[..., j] = Σ_{b<j} K[..., b]
+    rows = (cs[..., cx + 1 : cx + width + 1] - cs[..., cx - width + 1 : cx + 1]).flip(-1)  # (*, M_y, W)
+    cr = F.pad(rows.cumsum(-2), (0, 0, 1, 0))
+    return (cr[..., cy + 1 : cy + height + 1, :] - cr[..., cy - height + 1 : cy + 1, :]).flip(-2)
 
 
 class FarFieldConvolution:
@@ -195,18 +197,22 @@ class FarFieldConvolution:
         s = split.factor
         if s % 2:
             raise ValueError(f"the far field's factor must be even, got {s}")
-        k64 = kernels.detach().double()
-        coords = torch.arange(m, dtype=torch.float64, device=kernels.device) - c
-        rho = torch.sqrt(coords[:, None] ** 2 + coords[None, :] ** 2)
-        keep = 0.5 + 0.5 * torch.cos(math.pi * ((rho - split.radius) / split.fade).clamp(0.0, 1.0))
         r1 = split.outer
-        near = (k64 * keep)[..., c - r1 : c + r1 + 1, c - r1 : c + r1 + 1]
+        # offsets beyond H − 1 + 2s rows (W − 1 + 2s columns) reach the image from no source, not even
+        # through the coarse grid's ghost nodes: cropped first (the preparation's cost and memory)
+        ry, rx = (min(c, max(n - 1 + 2 * s, r1)) for n in (self.height, self.width))
+        k64 = kernels.detach()[..., c - ry : c + ry + 1, c - rx : c + rx + 1].double()
+        y = torch.arange(-ry, ry + 1, dtype=torch.float64, device=kernels.device)
+        x = torch.arange(-rx, rx + 1, dtype=torch.float64, device=kernels.device)
+        rho = torch.sqrt(y[:, None] ** 2 + x[None, :] ** 2)
+        keep = 0.5 + 0.5 * torch.cos(math.pi * ((rho - split.radius) / split.fade).clamp(0.0, 1.0))
+        near = (k64[..., ry - r1 : ry + r1 + 1, rx - r1 : rx + r1 + 1] * keep[ry - r1 : ry + r1 + 1, rx - r1 : rx + r1 + 1])
         far = k64 * (1 - keep)  # K − K_near: the two parts sum to K exactly
         self.near = KernelSpectrum(near, self.height, self.width)
         self.rows, self.cols = -(-self.height // s) * s, -(-self.width // s) * s  # padded to whole blocks
         self.coarse = KernelSpectrum(_coarse_kernel(far, s).to(kernels.dtype), self.rows // s + 2, self.cols // s + 2)
         self.on_image = _on_image(far, self.height, self.width).to(kernels.dtype)
-        self.tent = _tent(s, torch.float64, kernels.device)
+        self.tent = _tent(s, kernels.dtype, kernels.device)
 
     @property
     def nbytes(self) -> int:
