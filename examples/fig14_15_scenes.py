@@ -38,16 +38,17 @@ QUICK = dict(max_wavelengths=4, max_window=21, max_pupil_size=512)
 
 def render(scene, caps: dict, width: int) -> torch.Tensor:
     image = scene.image[None].double()
-    # the automatic white (the brightest source's fall-off, at most 3 % saturated) and the fovea depiction,
-    # as the CLI and demo use them; the stamped version below reuses that white
-    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", encoding="linear", progress=True, **caps)
+    # the automatic white (the brightest source's fall-off, at most 1 % saturated), the automatic black (dark
+    # scenes shown dark) and the fovea depiction, as the CLI and demo use them; the stamped version reuses both
+    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", ref_black=None, encoding="linear",
+              progress=True, **caps)
     with torch.no_grad():
         found, info = g.forward_info(image)
-        found, white = found[0], info.ref_white
+        found, white, black = found[0], info.ref_white, info.ref_black
         stim = stamp_glare(scene.background[None].double(), scene.positions, scene.luminance, info.psf, area=scene.area)
-        stamped = glare_response(stim[:, :3], stim[:, 3:], ref_white=white, encoding=g.response.encoding)[0].clamp(0, 1)
+        stamped = glare_response(stim[:, :3], stim[:, 3:], ref_black=black, ref_white=white, encoding=g.response.encoding)[0].clamp(0, 1)
     print(f"{scene.name}: {info.source_pixels} source pixels found (threshold {info.threshold:.3g} cd/m²), "
-          f"{len(scene.luminance)} sources listed; white {white:.3g} cd/m²; plan: window {info.plan.out.size}², "
+          f"{len(scene.luminance)} sources listed; white {white:.3g}, black {black:.3g} cd/m²; plan: window {info.plan.out.size}², "
           f"{info.plan.wavelength_count} wavelengths; time {sum(info.timings.values()):.1f} s")
     sep = torch.ones(3, 4, width, dtype=found.dtype)
     return torch.cat([downscale(found, width), sep, downscale(stamped, width)], dim=-2)
