@@ -154,8 +154,11 @@ def test_click_a_source(page, viewer):
     assert page.eval_on_selector_all("#source img", "imgs => imgs.length") == 2
 
 
-def test_screenshot_for_the_readme(browser_context, psf_cache):
-    """The README's picture: the night scene, small and coarse (taken by every run; commit when it changes)."""
+def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
+    """The README's picture: the night scene, small and coarse (taken by every run into a temporary
+    folder; ``TORCHGLARE_UPDATE_DOCS=1`` writes docs/viewer.png, to commit when it changes)."""
+    import os
+
     import torchglare.scenes as scenes
     from torchglare.viewer import ViewerState
 
@@ -165,21 +168,21 @@ def test_screenshot_for_the_readme(browser_context, psf_cache):
     import math
 
     state = ViewerState(scene.image, "scene:night", {"fov": math.degrees(scene.field_of_view), "pupil_radius": scene.pupil_radius,
-                                                     "max_wavelengths": 4, "max_window": 41, "max_pupil_size": 1024},
+                                                     "max_wavelengths": 16, "max_window": 41, "max_pupil_size": 1024},
                         cache=psf_cache)
     server, url = start(state)
     try:
         page = open_page(browser_context, url)
         page.set_viewport_size({"width": 1100, "height": 760})
         page.add_style_tag(content="#view { width: 720px; }")
-        set_control(page, "ref_white", 40)
-        set_control(page, "encoding", "srgb")
+        set_control(page, "ref_white", 400)
         img = pixels(page)
         assert img[..., :3].std() > 5
-        DOCS.mkdir(exist_ok=True)
-        page.screenshot(path=str(DOCS / "viewer.png"))
+        target = DOCS / "viewer.png" if os.environ.get("TORCHGLARE_UPDATE_DOCS") == "1" else tmp_path / "viewer.png"
+        target.parent.mkdir(exist_ok=True)
+        page.screenshot(path=str(target))
         page.close()
     finally:
         server.shutdown()
         server.server_close()
-    assert (DOCS / "viewer.png").stat().st_size > 10_000
+    assert target.stat().st_size > 10_000
