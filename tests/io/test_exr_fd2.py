@@ -137,7 +137,8 @@ _THREADS = textwrap.dedent("""
         t.start()
     for i in range(40):  # the main thread writes to fd 2 (below Python) and to sys.stderr meanwhile
         os.write(2, f"marker {i}\\n".encode())
-        print(f"python {i}", file=sys.stderr, flush=True)
+        sys.stderr.write(f"python {i}\\n")  # one write per line: print() writes the text and its newline apart
+        sys.stderr.flush()
     with mp.get_context("fork").Pool(2) as pool:  # forked while the threads' captures run
         pool.map(child, range(2))
     for t in threads:

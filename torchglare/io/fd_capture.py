@@ -8,7 +8,9 @@ lines (:attr:`BindingOutput.messages`, to be folded into an :class:`~torchglare.
 writes every other line (another thread's output during the block) back to the real descriptor 2.
 
 Thread safety: descriptor 2 is shared by the whole process, so captures are serialised by one lock;
-output of other threads during a capture is delayed to its end, never lost. Process safety: each
+output of other threads during a capture is delayed to its end, never lost. A line another thread
+writes in two pieces (``print`` writes its text and its newline as two writes) can be split by a
+capture that starts between them: both pieces arrive, the second at the capture's end. Process safety: each
 process has its own descriptor table (a DataLoader worker's capture does not touch its parent's), and
 a child forked by another thread in the middle of a capture gets its descriptor 2 back at once.
 """
