@@ -11,8 +11,10 @@ Thread safety: descriptor 2 is shared by the whole process, so captures are seri
 output of other threads during a capture is delayed to its end, never lost. A line another thread
 writes in two pieces (``print`` writes its text and its newline as two writes) can be split by a
 capture that starts between them: both pieces arrive, the second at the capture's end. Process safety: each
-process has its own descriptor table (a DataLoader worker's capture does not touch its parent's), and
-a child forked by another thread in the middle of a capture gets its descriptor 2 back at once.
+process has its own descriptor table (a DataLoader worker's capture does not touch its parent's); a
+fork waits (up to 5 s) for a capture in another thread to end, so the child never inherits a
+stderr buffer locked by a flush in progress, and a child forked during one anyway gets its
+descriptor 2 back at once.
 """
 
 from __future__ import annotations
@@ -34,17 +36,33 @@ class _Capture:
         self.lock = threading.Lock()
         self.saved: int | None = None
 
+        self.held_for_fork = False
+
+    def before_fork(self) -> None:
+        # wait (briefly) for a capture in another thread to end: a fork in the middle of one would copy
+        # a sys.stderr whose buffer lock that thread holds while it flushes, and the child would hang on
+        # its first write to stderr
+        self.held_for_fork = self.lock.acquire(timeout=_FORK_WAIT)
+
+    def after_fork_in_parent(self) -> None:
+        if self.held_for_fork:
+            self.held_for_fork = False
+            self.lock.release()
+
     def after_fork_in_child(self) -> None:
-        if self.saved is not None:  # forked in the middle of another thread's capture
+        if self.saved is not None:  # forked in the middle of another thread's capture (the wait timed out)
             os.dup2(self.saved, 2)
             os.close(self.saved)
             self.saved = None
+        self.held_for_fork = False
         self.lock = threading.Lock()
 
 
+_FORK_WAIT = 5.0  # seconds a fork waits for a running capture to end
 _CAPTURE = _Capture()
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_CAPTURE.after_fork_in_child)
+    os.register_at_fork(before=_CAPTURE.before_fork, after_in_parent=_CAPTURE.after_fork_in_parent,
+                        after_in_child=_CAPTURE.after_fork_in_child)
 
 
 class BindingOutput:
