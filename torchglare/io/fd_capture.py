@@ -107,13 +107,20 @@ class BindingOutput:
                 sys.stderr.flush()  # lines other threads wrote through Python during the block
             except (AttributeError, ValueError, OSError):
                 pass
-            os.dup2(_CAPTURE.saved, 2)
+            # pass the other output on to the real descriptor before giving it back, so it keeps its
+            # place before what other threads write next; then what came in meanwhile
             self._tmp.seek(0)
-            text = self._tmp.read().decode("utf-8", errors="replace")
+            self._forward(self._tmp.read(), _CAPTURE.saved)
+            os.dup2(_CAPTURE.saved, 2)
+            self._forward(self._tmp.read(), 2)
         finally:
             self._release()
+        return False
+
+    def _forward(self, data: bytes, fd: int) -> None:
+        """Keep the library's lines of ``data`` in :attr:`messages`, write the others to ``fd``."""
         others = []
-        for line in text.splitlines(keepends=True):
+        for line in data.decode("utf-8", errors="replace").splitlines(keepends=True):
             if self._is_library(line):
                 message = line.strip()
                 if message.startswith(f"{self.path}: "):
@@ -122,8 +129,7 @@ class BindingOutput:
             else:
                 others.append(line)
         if others:  # not ours: pass it on
-            os.write(2, "".join(others).encode("utf-8", errors="replace"))
-        return False
+            os.write(fd, "".join(others).encode("utf-8", errors="replace"))
 
     def _release(self) -> None:
         if _CAPTURE.saved is not None:
