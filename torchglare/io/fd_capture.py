@@ -59,6 +59,16 @@ class _Capture:
 
 
 _FORK_WAIT = 5.0  # seconds a fork waits for a running capture to end
+
+
+def _append_only(fd: int) -> None:
+    """Writes through ``fd`` (and descriptor 2, which shares its file description) go to the end
+    whatever the read position: reading the file during the capture cannot overwrite its start."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: a write racing the first read may land at its start (not tested there)
+        return
+    fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) | os.O_APPEND)
 _CAPTURE = _Capture()
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(before=_CAPTURE.before_fork, after_in_parent=_CAPTURE.after_fork_in_parent,
@@ -94,6 +104,7 @@ class BindingOutput:
             except (AttributeError, ValueError, OSError):
                 pass
             self._tmp = tempfile.TemporaryFile()
+            _append_only(self._tmp.fileno())
             _CAPTURE.saved = os.dup(2)
             os.dup2(self._tmp.fileno(), 2)
         except BaseException:
