@@ -279,8 +279,9 @@ class Glare(nn.Module):
             return 0.0
         flat = flat[keep]
         y = 0.5 * (flat[:, 0] + flat[:, 1])
-        order = torch.argsort(y)
-        pick = lambda q: flat[order[min(len(order) - 1, int(q * len(order)))]].reshape(1, -1, 1, 1)  # noqa: E731
+        n = y.numel()
+        # the pixel at quantile q (a selection, not a full sort of the frame)
+        pick = lambda q: flat[y.kthvalue(min(n, int(q * n) + 1)).indices].reshape(1, -1, 1, 1)  # noqa: E731
         settings = dict(ref_white=white, k_cone=_scalar(r.k_cone), k_rod=_scalar(r.k_rod),
                         rod_saturation=_scalar(r.rod_saturation), colourspace=r.colourspace, encoding=r.encoding)
 
