@@ -112,9 +112,34 @@ def _other_calls(out: dict) -> None:
                                                                    transform="fft", check_sampling="ignore")
 
 
+def _spectral_calls(out: dict) -> None:
+    g = optics.Grid(128, 3.2e-3)
+    wl = spectral.wavelength_samples(450e-9, 650e-9, 25e-9)
+    fovea = ((optics.Grid(7, 7 * 2e-6), 2),)
+    for waves in (None, 0.1):  # the exact path and spectral scaling, each with a second window
+        psf, extra = spectral.spectral_psf(EYE, g, out=optics.Grid(9, 9 * 4e-6), wavelengths=wl, supersample=2,
+                                           anchor_waves=waves, also=fovea, check_sampling="ignore", cache=False,
+                                           dtype=torch.float64)
+        out[f"spectral_psf anchor_waves={waves}"] = psf.kernels
+        out[f"spectral_psf anchor_waves={waves} also"] = extra.kernels
+    ap = optics.circular_aperture(g, 1e-3).to(torch.complex128)
+    w = optics.Grid(17, 17 * 3e-6)
+    for lens in ("thin", "spherical"):  # a spherical lens at z = f cancels Ochoa's path exactly
+        for method in ("ochoa", "fresnel"):
+            out[f"propagate {method} {lens} lens"] = optics.propagate(
+                ap, g, w, wavelength=torch.tensor([450e-9, 600e-9]), distance=20e-3, focal_length=20e-3, lens=lens,
+                method=method, check_sampling="ignore", factor_cache=False)
+            out[f"Propagation {method} {lens} lens"] = optics.Propagation(
+                g, w, wavelength=500e-9, distance=21e-3, focal_length=20e-3, lens=lens, method=method,
+                check_sampling="ignore", dtype=torch.complex128)(ap)
+    out["psf supersample 3"] = optics.psf(ap, g, w, wavelength=520e-9, supersample=3, check_sampling="ignore")
+    out["PSF supersample 3"] = optics.PSF(g, w, wavelength=520e-9, supersample=3, check_sampling="ignore",
+                                          dtype=torch.complex128)(ap)
+
+
 def outputs() -> dict:
     out: dict = {}
-    for part in (_glare_calls, _stamp_calls, _augment_calls, _other_calls):
+    for part in (_glare_calls, _stamp_calls, _augment_calls, _other_calls, _spectral_calls):
         part(out)
     return {k: v.detach().clone() for k, v in out.items()}
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import inspect
 
 import pytest
+import torch
 from torch import nn
 
 import torchglare
@@ -111,3 +112,54 @@ def test_the_cli_default_is_the_library_default():
 
     args = _parser().parse_args(["render", "in.exr", "out.png", "--fov", "40"])
     assert args.encoding == response.DEFAULT_ENCODING
+
+
+# the Module's __init__ is derived from the function (torchglare.twins): its settings must reach the module,
+# and a call is bound against the full list
+def test_a_wrong_or_missing_setting_is_a_type_error_that_names_it():
+    g, w = optics.Grid(64, 2e-3), optics.Grid(9, 9e-6)
+    with pytest.raises(TypeError, match=r"PSF\(\): got an unexpected keyword argument 'methd'"):
+        optics.PSF(g, w, wavelength=5e-7, methd="rs")
+    with pytest.raises(TypeError, match=r"Propagation\(\): missing a required argument: 'distance'"):
+        optics.Propagation(g, w, wavelength=5e-7)
+    with pytest.raises(TypeError, match="positional"):
+        optics.Propagation(g, w, 5e-7, distance=0.02)  # wavelength is keyword-only, as in propagate
+    with pytest.raises(TypeError, match=r"Glare\(\): got an unexpected keyword argument 'ref_whit'"):
+        pipeline.Glare(0.5, ref_whit=3.0)
+
+
+def test_settings_given_to_a_derived_init_reach_the_module():
+    g, w = optics.Grid(64, 2e-3), optics.Grid(9, 9e-6)
+    m = optics.PSF(g, w, wavelength=5e-7, focal_length=18e-3, method="fresnel", supersample=2, check_sampling="ignore",
+                   distance=19e-3, lens="spherical", crop=False, dtype=torch.complex128)
+    p = m.propagation
+    assert (p.method, p.lens, p.crop, p.distance, p.focal_length, p.check_sampling) == ("fresnel", "spherical", False, 19e-3,
+                                                                                     18e-3, "ignore")
+    assert m.supersample == 2 and p.out.size == 18 and p.factor.dtype == torch.complex128
+    assert optics.PSF(g, w, wavelength=5e-7).propagation.distance == 20e-3  # distance defaults to the focal length
+    r = pipeline.Glare(0.5, k_cone=2.0, encoding="linear", pupil_step=0.0, learnable=("k_rod",), max_window=31)
+    assert (float(r.response.k_cone), r.response.encoding, r.pupil_step, r.max_window) == (2.0, "linear", 0.0, 31)
+    assert isinstance(r.response.k_rod, nn.Parameter)
+
+
+def test_module_settings_builds_the_signature_and_refuses_a_clash():
+    from torchglare.twins import module_settings
+
+    def op(x, size: int, *, scale=2.0):
+        return x
+
+    class Op(nn.Module):
+        @module_settings(op, inputs=("x",))
+        def __init__(self, settings, *, device=None):
+            super().__init__()
+            self.settings, self.device = settings, device
+
+    assert [(p.name, p.kind, p.default) for p in inspect.signature(Op).parameters.values()] == [
+        ("size", P.POSITIONAL_OR_KEYWORD, P.empty), ("scale", P.KEYWORD_ONLY, 2.0), ("device", P.KEYWORD_ONLY, None)]
+    m = Op(3, device="cpu")
+    assert (m.settings.size, m.settings.scale, m.device) == (3, 2.0, "cpu")
+    with pytest.raises(TypeError, match="declares"):
+        class Clash(nn.Module):  # noqa: F841  a module-only keyword may not shadow a setting
+            @module_settings(op, inputs=("x",))
+            def __init__(self, settings, *, scale=1.0):
+                super().__init__()

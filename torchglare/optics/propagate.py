@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from ..cache import MemoCache
+from ..twins import module_settings
 from ..errors import ParameterError, ResamplingWarning, ShapeError, UndersampledError
 from ..validation import choice, positive
 from .fourier import TRANSFORMS
@@ -322,42 +323,25 @@ class Propagation(nn.Module):
         ``field``: ``(*B, N, N)``; output ``(*B, M, M)`` or ``(K, *B, M, M)``.
     """
 
-    def __init__(
-        self,
-        grid: Grid,
-        out: Grid,
-        *,
-        wavelength,
-        distance: float,
-        refractive_index: float = 1.4,
-        method: str = "ochoa",
-        transform: str = "czt",
-        focal_length: float | None = None,
-        lens: str = "thin",
-        algorithm: str = "auto",
-        fft_size: int | None = None,
-        check_sampling: str = "warn",
-        offset: float = 0.0,
-        crop: bool = True,
-        factor_cache=True,
-        dtype: torch.dtype = torch.complex64,
-        device=None,
-    ) -> None:
+    @module_settings(propagate, inputs=("field",))
+    def __init__(self, settings, *, dtype: torch.dtype = torch.complex64, device=None) -> None:
         super().__init__()
-        _check_options(method, transform, lens, check_sampling, grid, out)
-        self.offset, self.crop = float(offset), bool(crop)
+        s = settings
+        grid, out, method, transform, lens = s.grid, s.out, s.method, s.transform, s.lens
+        _check_options(method, transform, lens, s.check_sampling, grid, out)
+        self.offset, self.crop = float(s.offset), bool(s.crop)
         self.grid, self.out = grid, out
-        self.distance = _positive(distance, "distance")
-        self.refractive_index = _positive(refractive_index, "refractive_index")
-        self.focal_length = None if focal_length is None else _positive(focal_length, "focal_length")
+        self.distance = _positive(s.distance, "distance")
+        self.refractive_index = _positive(s.refractive_index, "refractive_index")
+        self.focal_length = None if s.focal_length is None else _positive(s.focal_length, "focal_length")
         self.method, self.transform, self.lens = method, transform, lens
-        self.algorithm, self.fft_size, self.check_sampling = algorithm, fft_size, check_sampling
+        self.algorithm, self.fft_size, self.check_sampling = s.algorithm, s.fft_size, s.check_sampling
         self.dft_cache, self.crop_cache = MemoCache(), MemoCache()
-        lam = _vacuum_wavelengths(wavelength, device)
+        lam = _vacuum_wavelengths(s.wavelength, device)
         self.register_buffer("wavelength", lam, persistent=False)
         lam_m = _medium(lam, self.refractive_index, 0)
         extra = self._extra_path()
-        self.grid_sampled = check_sampling == "ignore" or _grid_sampled(
+        self.grid_sampled = s.check_sampling == "ignore" or _grid_sampled(
             method, transform, grid, out, lam_m, self.distance, self.refractive_index, extra)
         if method == "rs":
             self.window, self.exact = _rs_window(grid, out, self.offset)
@@ -366,7 +350,7 @@ class Propagation(nn.Module):
             self.register_buffer("lens_phase", lens_phase, persistent=False)
         else:
             build = ochoa_pupil_factor if method == "ochoa" else fresnel_pupil_factor
-            cache = resolve_factor_cache(factor_cache)
+            cache = resolve_factor_cache(s.factor_cache)
             if cache is None:
                 factor = build(grid, lam_m, self.distance, extra, dtype, device)
             else:  # modules of the same settings share one factor (and the functional form finds it)

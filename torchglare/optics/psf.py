@@ -6,6 +6,7 @@ import torch
 from torch import nn
 
 from ..errors import ParameterError
+from ..twins import arguments, module_settings
 from ..validation import integer
 from .grid import Grid
 from .propagate import Propagation, _check_field, _positive, propagate
@@ -26,6 +27,17 @@ def supersampled_window(out: Grid, supersample: int) -> tuple[Grid, float]:
 
 def _check_supersample(supersample) -> int:
     return integer(supersample, "supersample")
+
+
+def _propagation_settings(settings: dict) -> tuple[int, dict]:
+    """``(s, settings of propagate)`` for the settings of :func:`psf`: the retina at ``distance`` (default
+    the focal length) behind a lens of ``focal_length``, sampled on the supersampled window."""
+    s = dict(settings)
+    supersample = _check_supersample(s.pop("supersample"))
+    f = _positive(s["focal_length"], "focal_length")
+    s["out"], s["offset"] = supersampled_window(s["out"], supersample) if supersample > 1 else (s["out"], 0.0)
+    s["distance"] = f if s["distance"] is None else s["distance"]
+    return supersample, s
 
 
 def _bin(irradiance: torch.Tensor, m: int, s: int) -> torch.Tensor:
@@ -91,30 +103,10 @@ def psf(
         >>> I.shape
         torch.Size([65, 65])
     """
-    s = _check_supersample(supersample)
-    _positive(focal_length, "focal_length")
+    s, settings = _propagation_settings(arguments(psf, locals(), inputs=("aperture",)))
     if isinstance(grid, Grid):
         _check_field(aperture, grid, "aperture")
-    fine, offset = supersampled_window(out, s) if s > 1 else (out, 0.0)
-    f = focal_length
-    u = propagate(
-        aperture,
-        grid,
-        fine,
-        wavelength=wavelength,
-        distance=f if distance is None else distance,
-        refractive_index=refractive_index,
-        method=method,
-        transform=transform,
-        focal_length=f,
-        lens=lens,
-        algorithm=algorithm,
-        fft_size=fft_size,
-        check_sampling=check_sampling,
-        offset=offset,
-        crop=crop,
-        factor_cache=factor_cache,
-    )
+    u = propagate(aperture, **settings)
     return _bin(u.real.square() + u.imag.square(), out.size, s)
 
 
@@ -129,38 +121,14 @@ class PSF(nn.Module):
         ``aperture``: ``(*B, N, N)``; output ``(*B, M, M)`` or ``(K, *B, M, M)``.
     """
 
-    def __init__(
-        self,
-        grid: Grid,
-        out: Grid,
-        *,
-        wavelength,
-        focal_length: float = 20e-3,
-        refractive_index: float = 1.4,
-        method: str = "ochoa",
-        transform: str = "czt",
-        distance: float | None = None,
-        lens: str = "thin",
-        supersample: int = 1,
-        algorithm: str = "auto",
-        fft_size: int | None = None,
-        check_sampling: str = "warn",
-        crop: bool = True,
-        factor_cache=True,
-        aperture: torch.Tensor | None = None,
-        dtype: torch.dtype = torch.complex64,
-        device=None,
-    ) -> None:
+    @module_settings(psf, inputs=("aperture",))
+    def __init__(self, settings, *, aperture: torch.Tensor | None = None, dtype: torch.dtype = torch.complex64,
+                 device=None) -> None:
         super().__init__()
-        self.out, self.supersample = out, _check_supersample(supersample)
-        _positive(focal_length, "focal_length")
-        fine, offset = supersampled_window(out, self.supersample) if self.supersample > 1 else (out, 0.0)
-        self.propagation = Propagation(
-            grid, fine, wavelength=wavelength, distance=focal_length if distance is None else distance,
-            refractive_index=refractive_index, method=method, transform=transform, focal_length=focal_length,
-            lens=lens, algorithm=algorithm, fft_size=fft_size, check_sampling=check_sampling, offset=offset,
-            crop=crop, factor_cache=factor_cache, dtype=dtype, device=device,
-        )
+        self.out = settings.out
+        self.supersample, kw = _propagation_settings(vars(settings))
+        self.propagation = Propagation(**kw, dtype=dtype, device=device)
+        grid = settings.grid
         if aperture is None:
             self.aperture = None
         else:

@@ -15,6 +15,7 @@ from torch import nn
 from ..errors import ParameterError, ShapeError
 from ..validation import choice
 from ..cache import MemoCache
+from ..twins import arguments, module_settings
 from ..eye import Eye
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS, pupil_radius
 from ..optics.grid import Grid
@@ -107,6 +108,51 @@ def _angle(field_of_view) -> float:
     return float(field_of_view)
 
 
+_INPUTS = ("image", "psf", "threshold")  # what Glare takes in forward
+
+
+def glare(
+    image: torch.Tensor,
+    field_of_view: float,
+    *,
+    psf: SpectralPSF | None = None,
+    threshold: float | None = None,
+    exposure: float = 1.0,
+    eye: Eye | None = None,
+    spectrum="D65",
+    method: str = "ochoa",
+    transform: str = "czt",
+    ref_black: float | None = 0.0,
+    ref_white: float | None = None,
+    k_cone: float = 1.0,
+    k_rod: float = 1.0,
+    rod_saturation: float = 10.0,
+    encoding: str = DEFAULT_ENCODING,
+    visible_error: float = 0.5,
+    max_wavelengths: int | None = None,
+    max_window: int | None = None,
+    max_pupil_size: int = 8192,
+    clamp: bool = True,
+    cache=True,
+    progress: bool | None = None,
+    check_finite: bool = True,
+    pupil_step: float = PUPIL_STEP,
+    depiction: str = "physical",
+) -> torch.Tensor:
+    """Functional twin of :class:`Glare` (the same settings; ``psf`` and ``threshold`` as in
+    :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
+
+    The settings are listed here only: :class:`Glare` takes them from this signature
+    (:func:`torchglare.twins.module_settings`). Each call plans anew (the spectral PSF comes from the on-disk ``cache``); hold a :class:`Glare`
+    to keep the plans and the PSF in memory between calls.
+
+    Shape:
+        ``(B, 3, H, W)`` or ``(3, H, W)`` linear RGB in, the same shape out.
+    """
+    module = Glare(**arguments(glare, locals(), inputs=_INPUTS))
+    return module(image, psf=psf, threshold=threshold)
+
+
 class Glare(nn.Module):
     """Physically based glare for linear HDR images ``(B, 3, H, W)`` in cd/m² → display RGB.
 
@@ -176,56 +222,33 @@ class Glare(nn.Module):
         - Output: the input's shape, dtype and memory format.
     """
 
-    def __init__(
-        self,
-        field_of_view: float,
-        *,
-        exposure: float = 1.0,
-        eye: Eye | None = None,
-        spectrum="D65",
-        method: str = "ochoa",
-        transform: str = "czt",
-        ref_black: float | None = 0.0,
-        ref_white: float | None = None,
-        k_cone: float = 1.0,
-        k_rod: float = 1.0,
-        rod_saturation: float = 10.0,
-        encoding: str = DEFAULT_ENCODING,
-        visible_error: float = 0.5,
-        max_wavelengths: int | None = None,
-        max_window: int | None = None,
-        max_pupil_size: int = 8192,
-        clamp: bool = True,
-        cache=True,
-        progress: bool | None = None,
-        check_finite: bool = True,
-        learnable=False,
-        pupil_step: float = PUPIL_STEP,
-        depiction: str = "physical",
-    ) -> None:
+    @module_settings(glare, inputs=_INPUTS)
+    def __init__(self, settings, *, learnable=False) -> None:
         super().__init__()
-        self.depiction = choice(depiction, "depiction", DEPICTIONS)
-        self.field_of_view = _angle(field_of_view)
-        if not (isinstance(exposure, numbers.Real) and math.isfinite(exposure) and exposure > 0):
-            raise ParameterError(f"exposure must be a positive, finite factor, got {exposure!r}")
-        self.exposure = float(exposure)
-        self.eye, self.spectrum, self.method, self.transform = eye, spectrum, method, transform
-        self.fixed_white, self.fixed_black = ref_white, ref_black
-        if ref_black is None and learnable is not False and (learnable is True or "ref_black" in learnable):
+        s = settings
+        self.depiction = choice(s.depiction, "depiction", DEPICTIONS)
+        self.field_of_view = _angle(s.field_of_view)
+        if not (isinstance(s.exposure, numbers.Real) and math.isfinite(s.exposure) and s.exposure > 0):
+            raise ParameterError(f"exposure must be a positive, finite factor, got {s.exposure!r}")
+        self.exposure = float(s.exposure)
+        self.eye, self.spectrum, self.method, self.transform = s.eye, s.spectrum, s.method, s.transform
+        self.fixed_white, self.fixed_black = s.ref_white, s.ref_black
+        if s.ref_black is None and learnable is not False and (learnable is True or "ref_black" in learnable):
             raise ParameterError("a learnable ref_black needs a starting value: pass ref_black= (None picks one per call)")
         learnt = set(("k_cone", "k_rod", "rod_saturation", "ref_black", "ref_white") if learnable is True else
                      () if learnable is False else learnable)
-        if ref_white is None and "ref_white" in learnt:
+        if s.ref_white is None and "ref_white" in learnt:
             raise ParameterError("a learnable ref_white needs a starting value: pass ref_white= (None picks one per call)")
-        if isinstance(pupil_step, bool) or not isinstance(pupil_step, numbers.Real) or not 0 <= pupil_step <= 0.1:
-            raise ParameterError(f"pupil_step must be a relative step in [0, 0.1], got {pupil_step!r}")
-        self.pupil_step = float(pupil_step)
-        self.response = GlareResponse(ref_black=0.0 if ref_black is None else ref_black, ref_white=100.0 if ref_white is None else ref_white,
-                                      k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation, encoding=encoding,
+        if isinstance(s.pupil_step, bool) or not isinstance(s.pupil_step, numbers.Real) or not 0 <= s.pupil_step <= 0.1:
+            raise ParameterError(f"pupil_step must be a relative step in [0, 0.1], got {s.pupil_step!r}")
+        self.pupil_step = float(s.pupil_step)
+        self.response = GlareResponse(ref_black=0.0 if s.ref_black is None else s.ref_black,
+                                      ref_white=100.0 if s.ref_white is None else s.ref_white, k_cone=s.k_cone,
+                                      k_rod=s.k_rod, rod_saturation=s.rod_saturation, encoding=s.encoding,
                                       learnable=learnable, check_finite=False)
-        self.visible_error = visible_error
-        self.max_wavelengths, self.max_window, self.max_pupil_size = max_wavelengths, max_window, max_pupil_size
-        self.clamp, self.cache, self.progress, self.check_finite = clamp, cache, progress, check_finite
+        self.visible_error = s.visible_error
+        self.max_wavelengths, self.max_window, self.max_pupil_size = s.max_wavelengths, s.max_window, s.max_pupil_size
+        self.clamp, self.cache, self.progress, self.check_finite = s.clamp, s.cache, s.progress, s.check_finite
         self._psf: SpectralPSF | None = None
         self._psf_key = None
         self.plans = PlanMemo()  # thresholds and plans by rounded luminance levels
@@ -478,48 +501,3 @@ def _capped(plan: GlarePlan, max_wavelengths: int | None, max_window: int | None
         plan.reasons["window"] = (f"computed on {m} pixels; beyond, out to the planned {changes['tail'].size}, the "
                                   f"ensemble-mean tail (smooth; its needles with depiction='fovea')")
     return dataclasses.replace(plan, **changes) if changes else plan
-
-
-def glare(
-    image: torch.Tensor,
-    field_of_view: float,
-    *,
-    psf: SpectralPSF | None = None,
-    threshold: float | None = None,
-    exposure: float = 1.0,
-    eye: Eye | None = None,
-    spectrum="D65",
-    method: str = "ochoa",
-    transform: str = "czt",
-    ref_black: float = 0.0,
-    ref_white: float | None = None,
-    k_cone: float = 1.0,
-    k_rod: float = 1.0,
-    rod_saturation: float = 10.0,
-    encoding: str = DEFAULT_ENCODING,
-    visible_error: float = 0.5,
-    max_wavelengths: int | None = None,
-    max_window: int | None = None,
-    max_pupil_size: int = 8192,
-    clamp: bool = True,
-    cache=True,
-    progress: bool | None = None,
-    check_finite: bool = True,
-    pupil_step: float = PUPIL_STEP,
-    depiction: str = "physical",
-) -> torch.Tensor:
-    """Functional twin of :class:`Glare` (the same settings; ``psf`` and ``threshold`` as in
-    :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
-
-    Each call plans anew (the spectral PSF comes from the on-disk ``cache``); hold a :class:`Glare`
-    to keep the plans and the PSF in memory between calls.
-
-    Shape:
-        ``(B, 3, H, W)`` or ``(3, H, W)`` linear RGB in, the same shape out.
-    """
-    module = Glare(field_of_view, exposure=exposure, eye=eye, spectrum=spectrum, method=method, transform=transform,
-                   ref_black=ref_black, ref_white=ref_white, k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation,
-                   encoding=encoding, visible_error=visible_error, max_wavelengths=max_wavelengths, max_window=max_window,
-                   max_pupil_size=max_pupil_size, clamp=clamp, cache=cache, progress=progress, check_finite=check_finite,
-                   pupil_step=pupil_step, depiction=depiction)
-    return module(image, psf=psf, threshold=threshold)
