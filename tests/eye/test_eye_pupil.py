@@ -117,3 +117,19 @@ class TestCheckPupilRadius:
     def test_rejects_outside(self, r):
         with pytest.raises(ValueError, match="pupil_radius"):
             check_pupil_radius(r)
+
+
+def test_pupil_radius_takes_pupil_diameters_parameters():
+    """One parameter list (pupil_diameter's): every setting reaches the formula, positional or by keyword."""
+    import inspect
+
+    assert inspect.signature(pupil_radius).parameters == inspect.signature(pupil_diameter).parameters
+    lum = torch.logspace(-2, 3, 6, dtype=torch.float64)
+    for kw in (dict(model="barten", field_diameter_deg=20.0), dict(age=60.0, eyes=1), dict()):
+        want = (pupil_diameter(lum, **kw) / 2).clamp(MIN_PUPIL_RADIUS, MAX_PUPIL_RADIUS)
+        assert torch.equal(pupil_radius(lum, **kw), want)
+    assert not torch.equal(pupil_radius(lum, age=60.0), pupil_radius(lum))
+    with pytest.raises(TypeError, match=r"pupil_radius\(\): got an unexpected keyword argument 'ages'"):
+        pupil_radius(1.0, ages=30.0)
+    with pytest.raises(TypeError, match="positional"):
+        pupil_radius(1.0, "barten")  # the settings are keyword-only, as in pupil_diameter

@@ -36,6 +36,7 @@ import numbers
 import torch
 
 from ..errors import ParameterError
+from ..twins import same_parameters
 from ..validation import is_real
 
 __all__ = [
@@ -121,14 +122,8 @@ def pupil_diameter(
     return d_mm * 1e-3
 
 
-def pupil_radius(
-    luminance,
-    *,
-    model: str = "watson_yellott",
-    field_diameter_deg: float = 60.0,
-    age: float = _WY_REFERENCE_AGE,
-    eyes: int = 2,
-) -> torch.Tensor:
+@same_parameters(pupil_diameter)
+def pupil_radius(*args, **kwargs) -> torch.Tensor:
     """Pupil radius in metres for an adapting luminance, clipped to 0.75–4 mm (paper Sec. 3.1).
 
     Half of :func:`pupil_diameter` (same arguments), clamped to
@@ -140,8 +135,7 @@ def pupil_radius(
         >>> round(float(r) * 1e3, 3)
         2.58
     """
-    d = pupil_diameter(luminance, model=model, field_diameter_deg=field_diameter_deg, age=age, eyes=eyes)
-    return (d / 2).clamp(MIN_PUPIL_RADIUS, MAX_PUPIL_RADIUS)
+    return (pupil_diameter(*args, **kwargs) / 2).clamp(MIN_PUPIL_RADIUS, MAX_PUPIL_RADIUS)
 
 
 def _as_luminance(luminance) -> torch.Tensor:
