@@ -11,10 +11,10 @@ import math
 
 import torch
 
-from .fourier import fourier_method, pupil_factor_map
+from .fourier import fourier_method
 from .grid import Grid
-from .lens import as_radial_path
-from .phase import cis, path_turns, real_dtype
+from .phase import real_dtype
+from .pupil_factor import pupil_factor_method
 
 __all__ = ["ochoa", "ochoa_pupil_factor", "ochoa_path"]
 
@@ -25,42 +25,29 @@ def ochoa_path(radius2: torch.Tensor, distance: float) -> torch.Tensor:
     return s / (torch.sqrt(s + distance**2) + distance)
 
 
-def ochoa_pupil_factor(
-    grid: Grid,
-    wavelength_medium: torch.Tensor,
-    distance: float,
-    extra_path,
-    dtype: torch.dtype,
-    device=None,
-    work: dict | None = None,
-) -> torch.Tensor:
-    """``z/(2π) (1/r_n − jk) e^{jk(r_n − z)} / r_n² · Δx²``, times ``e^{jk·extra_path(s)}`` (e.g. a lens).
+def _obliquity(s: torch.Tensor, lam: torch.Tensor, distance: float, grid: Grid, dtype: torch.dtype) -> torch.Tensor:
+    """Eq. 4's ``z/(2π) (1/r_n − jk) / r_n² · Δx²`` at ``s`` (float64 m²) for ``lam`` = λ/n (float64 m)."""
+    z = float(distance)
+    rn = torch.sqrt(s + z * z)
+    amp = (z * grid.spacing**2 / (2.0 * math.pi)) / (rn * rn)
+    shape = torch.broadcast_shapes(lam.shape, s.shape)
+    rdt = real_dtype(dtype)
+    return torch.complex((amp / rn).to(rdt).expand(shape), (-(2.0 * math.pi / lam) * amp).to(rdt))
 
-    ``extra_path`` is a radial optical path, a function of ``s = x² + y²`` (float64, metres), or
-    ``None``; the factor is evaluated on one quadrant of the grid and mirrored. ``work``: a dict of
-    buffers reused from call to call (see :func:`~torchglare.optics.grid.radial_map`); the quadrant
-    is evaluated in blocks of rows whose temporaries stay ~2 MB (faster than one pass: they stay in cache).
+
+ochoa_pupil_factor = pupil_factor_method("ochoa_pupil_factor", ochoa_path, amplitude=_obliquity, doc="""\
+``z/(2π) (1/r_n − jk) e^{jk(r_n − z)} / r_n² · Δx²``, times ``e^{jk·extra_path(s)}`` (e.g. a lens).
+
+    ``ochoa_pupil_factor(grid, wavelength_medium, distance, extra_path, dtype, device=None, *, cancels=None,
+    work=None)`` (:func:`~torchglare.optics.pupil_factor.pupil_factor_method`): ``extra_path`` is a radial
+    optical path, a function of ``s = x² + y²`` (float64, metres), or ``None``; the factor is evaluated on
+    one quadrant of the grid and mirrored, in blocks of rows whose temporaries stay small. ``work``: a
+    dict of buffers reused from call to call (see :func:`~torchglare.optics.grid.radial_map`).
 
     Shape:
         ``(..., N, N)`` complex ``dtype``, the leading shape that of ``wavelength_medium`` minus its
         two trailing singleton axes.
-    """
-    z = float(distance)
-    rdt = real_dtype(dtype)
-    lam = wavelength_medium.to(device=device, dtype=torch.float64)
-    k = 2.0 * math.pi / lam
-    c = z * grid.spacing**2 / (2.0 * math.pi)
-    extra_fn = as_radial_path(extra_path)
-
-    def factor(s: torch.Tensor) -> torch.Tensor:
-        rn = torch.sqrt(s + z * z)
-        amp = c / (rn * rn)
-        path = ochoa_path(s, z) if extra_fn is None else ochoa_path(s, z) + extra_fn(s)
-        shape = torch.broadcast_shapes(lam.shape, s.shape)
-        obliquity = torch.complex((amp / rn).to(rdt).expand(shape), (-k * amp).to(rdt))
-        return obliquity * cis(path_turns(path, lam), dtype)
-
-    return pupil_factor_map(grid, factor, lam, device, work)
+    """)
 
 
 ochoa = fourier_method("ochoa", ochoa_pupil_factor, doc="""Eq. 4: ``U(x_i) = z/(2π) F[U (1/r_n − jk) e^{jkr_n} / r_n²](x_i/(λz))``, on the window ``out``.

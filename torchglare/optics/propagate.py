@@ -21,6 +21,7 @@ from .lens import LENSES, lens_path
 from .factor_cache import resolve_factor_cache
 from .ochoa import ochoa, ochoa_path, ochoa_pupil_factor
 from .phase import apply, complex_dtype
+from .pupil_factor import radial_path
 from .resample import resample_field
 from .rs import radial_phase, rayleigh_sommerfeld, rs_kernel_spectrum
 from .sampling import MODES
@@ -95,8 +96,7 @@ def _rs_window(grid: Grid, out: Grid, offset: float) -> tuple[Grid, bool]:
 
 def _pupil_path(method: str, distance: float, extra):
     """The radial pupil-side path a Fourier method adds (lens included), as a function of s."""
-    own = ochoa_path if method == "ochoa" else fresnel_path
-    return (lambda s: own(s, distance)) if extra is None else (lambda s: own(s, distance) + extra(s))
+    return radial_path(ochoa_path if method == "ochoa" else fresnel_path, distance, extra)
 
 
 def _support_radius(field: torch.Tensor, grid: Grid) -> float:
