@@ -94,3 +94,15 @@ def test_canvas_disc_area_and_colour():
     y = luminance_of(cv.image[None])
     assert float(y.sum()) == pytest.approx(10.0 * area, rel=1e-9)
     assert float(luminance_of(rgb_of(7.0, (1.0, 0.2, 0.1)).reshape(1, 3, 1, 1))) == pytest.approx(7.0)
+
+
+def test_the_builders_share_one_signature_and_their_own_pupil():
+    import inspect
+
+    day, night = inspect.signature(daytime), inspect.signature(night_driving)
+    assert day == night and list(day.parameters) == ["height", "width", "field_of_view_deg", "seed", "dtype", "device"]
+    assert day.parameters["height"].default == 540 and day.parameters["dtype"].default == torch.float32
+    for fn, name, mm in ((daytime, "day", "1 mm"), (night_driving, "night", "3 mm")):
+        assert fn(32, 48).name == name and f"{name} pupil ({mm}" in fn.__doc__ and "seed: seed of" in fn.__doc__
+    assert daytime(32, 48).pupil_radius == 1e-3 and night_driving(32, 48).pupil_radius == 3e-3
+    assert daytime(32, 48, field_of_view_deg=20).field_of_view == pytest.approx(math.radians(20))

@@ -18,32 +18,13 @@ import numpy as np
 import torch
 
 from .draw import rgb_of
-from .scene import Scene, make_scene, start_scene
+from .scene import scene_builder
 
 __all__ = ["daytime"]
 
 
-def daytime(
-    height: int = 540,
-    width: int = 960,
-    *,
-    field_of_view_deg: float = 40.0,
-    seed: int = 0,
-    dtype: torch.dtype = torch.float32,
-    device=None,
-) -> Scene:
-    """A sunny street: a façade with windows and an open door, a parked car with sun glints.
-
-    Args:
-        height, width: image size in pixels.
-        field_of_view_deg: horizontal field of view, degrees.
-        seed: seed of the window interiors, the stone and asphalt texture and the glints' strengths.
-        dtype, device: of the returned tensors (the scene is drawn in float64 on the CPU).
-
-    Returns:
-        :class:`~torchglare.scenes.Scene` with the paper's day pupil (1 mm, Sec. 7.3).
-    """
-    fov, rng, cv, cam, w = start_scene(height, width, field_of_view_deg, seed, camera_height=1.5, horizon=0.47)
+def _day(cv, cam, rng, w):
+    """A sunny street: a façade with windows and an open door, a parked car with sun glints."""
     hz = cam.horizon
 
     def sky(y):
@@ -61,8 +42,8 @@ def daytime(
     stone = rgb_of(1.0, (1.0, 0.9, 0.75), w)
     split = cv.aspect * 0.72
     cv.rect(-0.01, top, split, ground_y + 0.002, stone * 1800.0)
-    rows = slice(int(np.ceil(top * height)), int(np.floor(ground_y * height)))
-    cols = slice(0, int(np.floor(split * height)))
+    rows = slice(int(np.ceil(top * cv.height)), int(np.floor(ground_y * cv.height)))
+    cols = slice(0, int(np.floor(split * cv.height)))
     cv.multiply(cv.noise(rng, 90, 0.06)[rows, cols], where=(rows, cols))  # stone texture
     cv.rect(split, top - 0.12, cv.aspect + 0.01, ground_y + 0.002, rgb_of(300.0, (0.8, 0.85, 1.0), w))
     s = cam.scale(z_wall)
@@ -115,9 +96,13 @@ def daytime(
         glint(x0 + 0.3 * (x1 - x0), y0 + 0.3 * (y1 - y0), 0.5, strength(2e7, 4e7))
     glint(door[0][0] + 0.6 * (door[1][0] - door[0][0]), door[0][1] + 0.4 * (door[1][1] - door[0][1]), 0.5, 3e7)  # glass door
 
-    return make_scene("day", cv.image, background, sources, field_of_view=fov, pupil_radius=1e-3,
-                      description="sunny street: façade 1.8e3 cd/m², sky 3e3–7e3, sun glints on a car 2e7–1e8 cd/m²",
-                      seed=seed, dtype=dtype, device=device)
+    return background, sources
+
+
+daytime = scene_builder(
+    "daytime", "day", _day, camera_height=1.5, horizon=0.47, pupil_radius=1e-3, when="day",
+    description="sunny street: façade 1.8e3 cd/m², sky 3e3–7e3, sun glints on a car 2e7–1e8 cd/m²",
+    seeds="the window interiors, the stone and asphalt texture and the glints' strengths")
 
 
 def _car(cv, cam, w):

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from .draw import rgb_of
-from .scene import Scene, make_scene, start_scene
+from .scene import scene_builder
 
 __all__ = ["night_driving"]
 
@@ -34,42 +34,27 @@ _LAMP_HEAD = 2.0e4  # cd/m², LED street-light luminaire
 _TAIL = 400.0  # cd/m², red tail light
 
 
-def night_driving(
-    height: int = 540,
-    width: int = 960,
-    *,
-    field_of_view_deg: float = 40.0,
-    seed: int = 0,
-    dtype: torch.dtype = torch.float32,
-    device=None,
-) -> Scene:
+def _night(cv, cam, rng, w):
     """A night road seen from the driver's seat: street lights, an oncoming car, a car ahead.
-
-    Args:
-        height, width: image size in pixels.
-        field_of_view_deg: horizontal field of view, degrees.
-        seed: seed of the skyline, lit windows, stars and asphalt grain.
-        dtype, device: of the returned tensors (the scene is drawn in float64 on the CPU).
-
-    Returns:
-        :class:`~torchglare.scenes.Scene` with the paper's night pupil (3 mm, Sec. 7.3).
 
     Example:
         >>> scene = night_driving(90, 160)
         >>> scene.image.shape, len(scene.luminance) > 0
         (torch.Size([3, 90, 160]), True)
     """
-    fov, rng, cv, cam, w = start_scene(height, width, field_of_view_deg, seed, camera_height=1.2, horizon=0.52)
     sky = _sky_and_skyline(cv, cam, rng, w)
     lamps, oncoming = _road(cv, cam, rng, w, sky)
     heads = _street_lights(cv, cam, w, lamps)
     car_z = 28.0
     _cars(cv, cam, w, car_z, oncoming)
     background = cv.image.clone()
-    sources = _night_sources(cv, cam, w, heads, oncoming, car_z)
-    return make_scene("night", cv.image, background, sources, field_of_view=fov, pupil_radius=3e-3,
-                      description="night road: LED street lights (2e4 cd/m²), oncoming low beams (1e6 cd/m²), road 0.5–2 cd/m²",
-                      seed=seed, dtype=dtype, device=device)
+    return background, _night_sources(cv, cam, w, heads, oncoming, car_z)
+
+
+night_driving = scene_builder(
+    "night_driving", "night", _night, camera_height=1.2, horizon=0.52, pupil_radius=3e-3, when="night",
+    description="night road: LED street lights (2e4 cd/m²), oncoming low beams (1e6 cd/m²), road 0.5–2 cd/m²",
+    seeds="the skyline, lit windows, stars and asphalt grain")
 
 
 def _sky_and_skyline(cv, cam, rng, w):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import inspect
+import textwrap
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,7 +15,7 @@ from ..validation import is_integer, is_real
 from .draw import Canvas, luminance_row
 from .perspective import Camera
 
-__all__ = ["Scene", "check_size", "make_scene"]
+__all__ = ["Scene", "check_size", "make_scene", "scene_builder"]
 
 
 @dataclass
@@ -97,3 +99,42 @@ def make_scene(name: str, image: torch.Tensor, background: torch.Tensor, sources
         description=description,
         info={"seed": seed},
     )
+
+
+_ARGS = """Args:
+    height, width: image size in pixels.
+    field_of_view_deg: horizontal field of view, degrees.
+    seed: seed of {seeds}.
+    dtype, device: of the returned tensors (the scene is drawn in float64 on the CPU).
+
+Returns:
+    :class:`~torchglare.scenes.Scene` with the paper's {when} pupil ({radius:g} mm, Sec. 7.3)."""
+
+
+def scene_builder(public: str, name: str, draw, *, camera_height: float, horizon: float, pupil_radius: float,
+                  description: str, seeds: str, when: str):
+    """The public builder ``public(height=540, width=960, *, field_of_view_deg=40.0, seed=0, dtype, device) → Scene``
+    of one procedural scene, from its drawing ``draw(canvas, camera, rng, w) → (background, sources)``.
+
+    What every scene shares is here: the size checks and the seeded start (:func:`start_scene`, camera at
+    ``camera_height`` m, horizon at ``horizon`` of the height), the :class:`Scene` (:func:`make_scene`) and
+    the documentation of the arguments (``seeds``: what the seed draws; ``when``: ``"day"`` or ``"night"``).
+    ``draw`` paints on the canvas and returns the picture without its sources and the sources'
+    ``((x, y), luminance, area)``; its docstring's first paragraph leads the builder's, the rest follows
+    the arguments.
+    """
+
+    def build(height: int = 540, width: int = 960, *, field_of_view_deg: float = 40.0, seed: int = 0,
+              dtype: torch.dtype = torch.float32, device=None) -> Scene:
+        fov, rng, canvas, camera, w = start_scene(height, width, field_of_view_deg, seed, camera_height=camera_height,
+                                                  horizon=horizon)
+        background, sources = draw(canvas, camera, rng, w)
+        return make_scene(name, canvas.image, background, sources, field_of_view=fov, pupil_radius=pupil_radius,
+                          description=description, seed=seed, dtype=dtype, device=device)
+
+    lead, *rest = inspect.cleandoc(draw.__doc__ or "").split("\n\n", 1)
+    body = "\n\n".join([_ARGS.format(seeds=seeds, when=when, radius=pupil_radius * 1e3), *rest])
+    build.__doc__ = lead + "\n\n" + textwrap.indent(body, "    ")
+    build.__name__ = build.__qualname__ = public
+    build.__module__ = draw.__module__
+    return build
