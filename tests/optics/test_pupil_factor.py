@@ -55,6 +55,7 @@ def test_which_lens_cancels_which_path():
     assert paths_cancel(ochoa_path, GRID, 20e-3, spherical) and not paths_cancel(ochoa_path, GRID, 20e-3, thin)
     # Fresnel's flat factor is the constant Δx² (one value per wavelength), Ochoa's keeps its obliquity
     assert fresnel_pupil_factor(GRID, LAM, 20e-3, thin, torch.complex64).shape == (2, 1, 1)
-    flat = ochoa_pupil_factor(GRID, LAM, 20e-3, spherical, torch.complex128)
+    flat = ochoa_pupil_factor(GRID, LAM, 20e-3, spherical, torch.complex128, cancels=True)  # the phase skipped
     assert flat.shape == (2, 33, 33)
-    assert torch.equal(flat, ochoa_pupil_factor(GRID, LAM, 20e-3, spherical, torch.complex128, cancels=False))
+    assert torch.equal(flat, ochoa_pupil_factor(GRID, LAM, 20e-3, spherical, torch.complex128))
+    assert not torch.equal(flat, ochoa_pupil_factor(GRID, LAM, 20e-3, thin, torch.complex128, cancels=False))

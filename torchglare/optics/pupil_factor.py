@@ -40,8 +40,9 @@ def pupil_factor_method(name: str, own_path, doc: str, amplitude=None):
 
     The factor is ``f(grid, wavelength_medium, distance, extra_path, dtype, device=None, *, cancels=None,
     work=None)``: ``extra_path`` a radial optical path (function of ``s``, metres) or ``None``; ``cancels``
-    the answer of :func:`paths_cancel` when the caller has it (default: found here); then the phase is
-    1 and, without ``amplitude``, the factor is the constant ``Δx²`` of shape ``wavelength_medium.shape``
+    the answer of :func:`paths_cancel` when the caller has it (default: found here for a method without
+    ``amplitude``, the only case where it pays, else ``False``); where the paths cancel the phase is 1
+    and, without ``amplitude``, the factor is the constant ``Δx²`` of shape ``wavelength_medium.shape``
     (Fraunhofer); ``work`` a dict of buffers reused from call to call (see
     :func:`~torchglare.optics.grid.radial_map`).
     """
@@ -59,12 +60,13 @@ def pupil_factor_method(name: str, own_path, doc: str, amplitude=None):
     ) -> torch.Tensor:
         path = radial_path(own_path, distance, extra_path)
         lam = wavelength_medium.to(device=device, dtype=torch.float64)
-        flat = paths_cancel(own_path, grid, distance, extra_path) if cancels is None else cancels
-        if flat and amplitude is None:
+        if cancels is None:  # found only where it makes the factor a constant (it reads a value on the host)
+            cancels = amplitude is None and paths_cancel(own_path, grid, distance, extra_path)
+        if cancels and amplitude is None:
             return torch.full(lam.shape, grid.spacing**2, dtype=dtype, device=device)
 
         def at(s: torch.Tensor) -> torch.Tensor:
-            if flat:
+            if cancels:
                 return amplitude(s, lam, distance, grid, dtype)
             phase = cis(path_turns(path(s), lam), dtype)
             return phase * grid.spacing**2 if amplitude is None else amplitude(s, lam, distance, grid, dtype) * phase
