@@ -193,42 +193,25 @@ def spectral_psf(
     if plan is not None:
         if not plan.needs_psf:
             return None
-        grid = grid or plan.grid
-        out = out or plan.out
-        wavelengths = plan.wavelengths if wavelengths is None else wavelengths
-        supersample = plan.supersample if supersample is None else supersample
-        spectrum = plan.spectrum if spectrum is None else spectrum
-        if aperture is None:
-            aperture = plan.eye
+        aperture, grid, out, wavelengths, supersample, spectrum = _plan_defaults(
+            plan, aperture, grid, out, wavelengths, supersample, spectrum)
     spectrum = "D65" if spectrum is None else spectrum
     supersample = 1 if supersample is None else supersample
     if grid is None or out is None:
         raise ParameterError("spectral_psf needs a pupil grid and an out window (or a plan)")
     mask, f, n, eye_key = _aperture_and_eye(aperture, grid, focal_length, refractive_index, device, dtype)
-    if wavelengths is None and eye_key is not None:
-        # no coarser than the dense default, and fine enough that the needles stay streaks out to the window's edge
-        wavelengths = needle_wavelengths(out.width / 2, aperture.pupil_radius, pitch=out.spacing, focal_length=f,
-                                         refractive_index=n, max_step=float(DEFAULT_WAVELENGTHS[1] - DEFAULT_WAVELENGTHS[0]))
-    wl = DEFAULT_WAVELENGTHS if wavelengths is None else np.atleast_1d(np.asarray(
-        wavelengths.detach().cpu().numpy() if isinstance(wavelengths, torch.Tensor) else wavelengths, dtype=np.float64))
-    if wl.ndim != 1 or wl.size == 0 or np.any(~np.isfinite(wl)) or np.any(wl <= 0) or np.any(wl > 1e-5):
-        raise ParameterError("wavelengths must be a non-empty 1-D array of positive wavelengths in metres")
+    wl = _wavelength_array(wavelengths, aperture if eye_key is not None else None, out, f, n)
     power = spectral_power(spectrum, wl)
     dlam = quadrature_weights(wl)
     weights = luminous_weights(wl) * (power * dlam)[None, :]  # (4, K)
-    photopic_w = K_M * photopic_efficiency(wl) * power * dlam  # (K,), the V(λ) channel
     scaled = anchor_waves is not None and method in SCALED_METHODS and transform == "czt"
     windows = [(out, int(supersample))] + [(g, int(ss)) for g, ss in also]
     keys = [None] * len(windows)
     folder = _cache.cache_dir(cache)
     if folder is not None:
-        common = dict(version=_VERSION, aperture=eye_key or mask, grid=grid, wavelengths=wl.tolist(),
-                      weights=weights.ravel().tolist(), focal_length=f, refractive_index=n, method=method,
-                      transform=transform, lens=lens, dtype=str(mask.dtype),
-                      **({} if anchor_waves is None else {"anchor_waves": float(anchor_waves)}))
-        keys = [_cache.cache_key("spectral_psf", out=g, supersample=ss, **common) if i == 0 or anchor_waves is None else
-                _cache.cache_key("spectral_psf", out=g, shared=[out, int(supersample)], **common)
-                for i, (g, ss) in enumerate(windows)]
+        keys = _cache_keys(windows, anchor_waves, version=_VERSION, aperture=eye_key or mask, grid=grid,
+                           wavelengths=wl.tolist(), weights=weights.ravel().tolist(), focal_length=f, refractive_index=n,
+                           method=method, transform=transform, lens=lens, dtype=str(mask.dtype))
         hits = [_cache.load(folder, k) for k in keys]
         if all(h is not None for h in hits):
             got = [SpectralPSF._from_entry(h, mask.device) for h in hits]
@@ -236,55 +219,112 @@ def spectral_psf(
     if isinstance(mask, _Drawn):
         mask = mask()
 
-    dev = mask.device
-    real = torch.float64 if mask.dtype in (torch.float64, torch.complex128) else torch.float32
+    w = _channel_weights(weights, wl, power, dlam, mask.device)
+    total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=mask.device),
+                          distance=f, refractive_index=n, method=method)  # (K,)
+    # sub-samples coarser than the band-limited rule cannot be re-divided at scaled pixel edges: exact path
+    scaled = scaled and sub_samples_resolve(mask, grid, out, wl, supersample, f, n)
+    accs, anchors = _accumulate_windows(mask, grid, windows, wl, w, total, scaled=scaled, chunk_size=chunk_size,
+                                        progress=progress, anchor_waves=anchor_waves, focal_length=f,
+                                        refractive_index=n, method=method, transform=transform, lens=lens,
+                                        check_sampling=check_sampling)
+    radiant = float((power * dlam).sum())
+    results = []
+    for (g, ss), acc, key in zip(windows, accs, keys):
+        info = {"method": method, "transform": transform, "grid": [grid.size, grid.width],
+                "supersample": int(supersample if scaled else ss), "lens": lens, "channels": list(CHANNELS),
+                "wavelength_count": int(len(wl)), "cache_key": key or "", "focal_length": f, "refractive_index": n,
+                "radiant": radiant, "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0}
+        results.append(_normalised(acc, g, w, total, wl, weights, power * dlam, mask.dtype, info))
+        if folder is not None:
+            _cache.store(folder, key, results[-1]._entry())
+    return tuple(results) if also else results[0]
+
+
+def _plan_defaults(plan, aperture, grid, out, wavelengths, supersample, spectrum) -> tuple:
+    """``(aperture, grid, out, wavelengths, supersample, spectrum)``: what is not given taken from ``plan``."""
+    return (plan.eye if aperture is None else aperture, grid or plan.grid, out or plan.out,
+            plan.wavelengths if wavelengths is None else wavelengths,
+            plan.supersample if supersample is None else supersample, plan.spectrum if spectrum is None else spectrum)
+
+
+def _wavelength_array(wavelengths, eye, out: Grid, f: float, n: float) -> np.ndarray:
+    """The wavelengths (metres, float64, checked): as given; else, for an ``eye``, steps fine enough that the
+    needles stay streaks out to the window's edge (no coarser than the dense default); else the default."""
+    if wavelengths is None and eye is not None:
+        wavelengths = needle_wavelengths(out.width / 2, eye.pupil_radius, pitch=out.spacing, focal_length=f,
+                                         refractive_index=n, max_step=float(DEFAULT_WAVELENGTHS[1] - DEFAULT_WAVELENGTHS[0]))
+    wl = DEFAULT_WAVELENGTHS if wavelengths is None else np.atleast_1d(np.asarray(
+        wavelengths.detach().cpu().numpy() if isinstance(wavelengths, torch.Tensor) else wavelengths, dtype=np.float64))
+    if wl.ndim != 1 or wl.size == 0 or np.any(~np.isfinite(wl)) or np.any(wl <= 0) or np.any(wl > 1e-5):
+        raise ParameterError("wavelengths must be a non-empty 1-D array of positive wavelengths in metres")
+    return wl
+
+
+def _cache_keys(windows, anchor_waves, **common) -> list[str]:
+    """The on-disk key of each window; with spectral scaling a further window's names the first (it is
+    read from the same anchor propagations)."""
+    if anchor_waves is not None:
+        common["anchor_waves"] = float(anchor_waves)
+    (out, supersample), keys = windows[0], []
+    for i, (g, ss) in enumerate(windows):
+        if i == 0 or anchor_waves is None:
+            keys.append(_cache.cache_key("spectral_psf", out=g, supersample=ss, **common))
+        else:
+            keys.append(_cache.cache_key("spectral_psf", out=g, shared=[out, int(supersample)], **common))
+    return keys
+
+
+def _channel_weights(weights: np.ndarray, wl: np.ndarray, power: np.ndarray, dlam: np.ndarray, device) -> torch.Tensor:
+    """``(5, K)`` float64 quadrature weights of L, M, S, rod and the V(λ) luminance channel (Eq. 13–14)."""
+    w = np.concatenate([weights, (K_M * photopic_efficiency(wl) * power * dlam)[None]])
+    # A channel blind to every wavelength here (e.g. S cones for a 650 nm source) receives no light from the
+    # source; its kernel is then the radiant one (any kernel is exact for zero light) instead of 0/0 = NaN.
+    blind = ~(w > 0).any(axis=1)
+    w[blind] = power * dlam
+    return torch.as_tensor(w, dtype=torch.float64, device=device)
+
+
+def _accumulate_windows(mask, grid: Grid, windows, wl, w, total, *, scaled: bool, chunk_size, progress, anchor_waves,
+                        focal_length, refractive_index, method, transform, lens, check_sampling) -> tuple[list, int]:
+    """``([Σ_k w[:, k]·I_k per window], propagations)``: the anchor propagations rescaled to every wavelength
+    (``scaled``), or one propagation per wavelength and window, in chunks of ``chunk_size`` wavelengths."""
+    (out, supersample) = windows[0]
     m = max(g.size * ss for g, ss in windows) // max(1, int(supersample))
     if chunk_size is None:
         budget = 2**28  # complex samples in flight per chunk (~2 GB in complex64 with temporaries)
         chunk_size = max(1, min(len(wl), budget // max(1, 4 * grid.size**2 + 2 * (m * supersample) ** 2)))
     chunks = [range(i, min(i + chunk_size, len(wl))) for i in range(0, len(wl), chunk_size)]
-    w = np.concatenate([weights, photopic_w[None]])  # (5, K)
-    # A channel blind to every wavelength here (e.g. S cones for a 650 nm source) receives no light from the
-    # source; its kernel is then the radiant one (any kernel is exact for zero light) instead of 0/0 = NaN.
-    blind = ~(w > 0).any(axis=1)
-    w[blind] = power * dlam
-    w = torch.as_tensor(w, dtype=torch.float64, device=dev)
-    total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=dev),
-                          distance=f, refractive_index=n, method=method)  # (K,)
-    # sub-samples coarser than the band-limited rule cannot be re-divided at scaled pixel edges: exact path
-    scaled = scaled and sub_samples_resolve(mask, grid, out, wl, supersample, f, n)
     bar = tqdm(total=len(wl) * (1 if scaled else len(windows)), desc="spectral PSF", unit="λ",
                disable=(len(chunks) < 2) if progress is None else not progress)
+    optics = dict(focal_length=focal_length, refractive_index=refractive_index, method=method, lens=lens,
+                  check_sampling=check_sampling)
     if scaled:
-        accs, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample, tolerance=float(anchor_waves),
-                                          bar=bar, also=[g for g, _ in windows[1:]], focal_length=f, refractive_index=n,
-                                          method=method, lens=lens, check_sampling=check_sampling)
+        accs, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample,
+                                          tolerance=float(anchor_waves), bar=bar, also=[g for g, _ in windows[1:]],
+                                          **optics)
     else:
         accs = []
         for g, ss in windows:
             # arguments, support and sampling are checked once here; the loop below reads no device value
-            sweep = PSFSweep(mask, grid, g, wl, focal_length=f, refractive_index=n, method=method, transform=transform,
-                             supersample=ss, lens=lens, check_sampling=check_sampling)
+            sweep = PSFSweep(mask, grid, g, wl, transform=transform, supersample=ss, **optics)
             accs.append(_accumulate(sweep, w, chunks, g.size, bar))
         anchors = len(wl)
     bar.close()
+    return accs, anchors
+
+
+def _normalised(acc, g: Grid, w, total, wl, weights, radiance, mask_dtype, info: dict) -> SpectralPSF:
+    """The :class:`SpectralPSF` of one window: each channel divided by the light the method carries onto the
+    whole retinal plane (so ``kernel.sum() + outside == 1``), with the source's luminous efficacies
+    (``radiance``: the source's ``M_rel·Δλ`` per wavelength)."""
+    real = torch.float64 if mask_dtype in (torch.float64, torch.complex128) else torch.float32
     channel_power = (w * total[None, :]).sum(dim=1)  # (5,)
-    y = K_M * float((photopic_efficiency(wl) * power * dlam).sum())
-    ys = K_M_SCOTOPIC * float((scotopic_efficiency(wl) * power * dlam).sum())
-    radiant = float((power * dlam).sum())
-    results = []
-    for (g, ss), acc, key in zip(windows, accs, keys):
-        kernels = acc * g.spacing**2 / channel_power[:, None, None]
-        outside = 1.0 - kernels[:4].sum(dim=(-2, -1))
-        results.append(SpectralPSF(
-            lms=kernels[:3].to(real), rod=kernels[3:4].to(real), outside=outside.to(real), luminance=kernels[4:].to(real),
-            out=g, wavelengths=torch.as_tensor(wl), weights=torch.as_tensor(weights), photopic=y / radiant,
-            scotopic=ys / radiant,
-            info={"method": method, "transform": transform, "grid": [grid.size, grid.width],
-                  "supersample": int(supersample if scaled else ss), "lens": lens, "channels": list(CHANNELS),
-                  "wavelength_count": int(len(wl)), "cache_key": key or "", "focal_length": f, "refractive_index": n,
-                  "radiant": radiant, "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0},
-        ))
-        if folder is not None:
-            _cache.store(folder, key, results[-1]._entry())
-    return tuple(results) if also else results[0]
+    kernels = acc * g.spacing**2 / channel_power[:, None, None]
+    outside = 1.0 - kernels[:4].sum(dim=(-2, -1))
+    y = K_M * float((photopic_efficiency(wl) * radiance).sum())
+    ys = K_M_SCOTOPIC * float((scotopic_efficiency(wl) * radiance).sum())
+    return SpectralPSF(
+        lms=kernels[:3].to(real), rod=kernels[3:4].to(real), outside=outside.to(real), luminance=kernels[4:].to(real),
+        out=g, wavelengths=torch.as_tensor(wl), weights=torch.as_tensor(weights), photopic=y / info["radiant"],
+        scotopic=ys / info["radiant"], info=info)
