@@ -233,6 +233,25 @@ def scan_exr(path: str | os.PathLike, *, max_pixels: int | None = DEFAULT_MAX_PI
     path = os.fsdecode(path)
     if max_pixels is not None and (isinstance(max_pixels, bool) or int(max_pixels) != max_pixels or max_pixels < 1):
         raise ValueError(f"max_pixels must be a positive integer or None, got {max_pixels!r}")
+    flags, headers, table_start, size = _read_headers(path)
+    parts, pixels, chunks = [], 0, 0
+    for i, attrs in enumerate(headers):
+        header, part_chunks = _part(path, i, attrs, len(headers), flags)
+        parts.append(header)
+        chunks += part_chunks
+        pixels += header.width * header.height
+    if max_pixels is not None and pixels > max_pixels:
+        raise _fail(path, f"its data windows hold {pixels} pixels, more than max_pixels={max_pixels}"
+                    " (pass a larger max_pixels, or None, to read it)")
+    if table_start + 8 * chunks > size:
+        raise _fail(path, f"the file is truncated: its {chunks} chunk offsets alone need"
+                    f" {8 * chunks} bytes past byte {table_start}, but it has {size}")
+    return parts
+
+
+def _read_headers(path: str) -> tuple[int, list[dict], int, int]:
+    """``(version flags, attributes of each part, offset of the chunk table, file size)``, after checking the
+    magic number, the version and the flags."""
     try:
         f = open(path, "rb")
     except FileNotFoundError:
@@ -254,7 +273,6 @@ def scan_exr(path: str | os.PathLike, *, max_pixels: int | None = DEFAULT_MAX_PI
         if flags & ~(_TILED | _LONG_NAMES | _NON_IMAGE | _MULTIPART):
             raise _fail(path, f"unknown version flags {flags:#x}")
         r = _Reader(f, path, size)
-        multipart = bool(flags & _MULTIPART)
         headers: list[dict] = []
         while True:
             attrs = _attributes(r)
@@ -263,65 +281,65 @@ def scan_exr(path: str | os.PathLike, *, max_pixels: int | None = DEFAULT_MAX_PI
                     raise _fail(path, "the header is empty")
                 break
             headers.append(attrs)
-            if not multipart:
+            if not flags & _MULTIPART:
                 break
-        table_start = f.tell()
-    parts, pixels, chunks = [], 0, 0
-    for i, attrs in enumerate(headers):
-        for name in _REQUIRED:
-            if name not in attrs:
-                raise _fail(path, f"part {i} lacks the required attribute {name!r}")
-        channels = _value(path, attrs, "channels", "chlist", i)
-        dw = _value(path, attrs, "dataWindow", "box2i", i)
-        dispw = _value(path, attrs, "displayWindow", "box2i", i)
-        _box(path, dw, "data window")
-        _box(path, dispw, "display window")
-        comp_id = _value(path, attrs, "compression", "compression", i)
-        if comp_id not in COMPRESSIONS:
-            raise _fail(path, f"part {i} has an unknown compression {comp_id}")
-        compression = COMPRESSIONS[comp_id]
-        line_order = _LINE_ORDERS.get(_value(path, attrs, "lineOrder", "lineOrder", i))
-        if line_order is None:
-            raise _fail(path, f"part {i} has an unknown line order")
-        if "type" in attrs:
-            storage = _STORAGE.get(_value(path, attrs, "type", "string", i))
-            if storage is None:
-                raise _fail(path, f"part {i} has an unknown type {attrs['type'][1]!r}")
-        elif multipart or flags & _NON_IMAGE:
-            raise _fail(path, f"part {i} lacks the required attribute 'type'")
-        else:
-            storage = "tiled" if flags & _TILED else "scanline"
-        tiles = None
-        width, height = dw[2] - dw[0] + 1, dw[3] - dw[1] + 1
-        if storage in ("tiled", "deeptile"):
-            tx, ty, mode = _value(path, attrs, "tiles", "tiledesc", i)
-            if tx < 1 or ty < 1 or tx > (1 << 30) or ty > (1 << 30):
-                raise _fail(path, f"part {i} has an invalid tile size {tx}×{ty}")
-            tiles = (tx, ty)
-            chunks += math.ceil(width / tx) * math.ceil(height / ty)
-        else:
-            chunks += math.ceil(height / _LINES_PER_CHUNK.get(compression, 256))
-        for c in channels:
-            if dw[0] % c.x_sampling or dw[1] % c.y_sampling or width % c.x_sampling or height % c.y_sampling:
-                raise _fail(path, f"channel {c.name!r} has subsampling {c.x_sampling}×{c.y_sampling} that does"
-                            f" not divide the data window {dw}")
-        pixels += width * height
-        chroma = attrs.get("chromaticities")
-        name = attrs.get("name")
-        aspect = attrs["pixelAspectRatio"][1]
-        parts.append(ExrHeader(
-            path=path, part=i, parts=len(headers), name=name[1] if name and name[0] == "string" else None,
-            storage=storage, compression=compression, data_window=dw, display_window=dispw,
-            channels=channels, chromaticities=chroma[1] if chroma and chroma[0] == "chromaticities" else None,
-            line_order=line_order, tile_size=tiles,
-            pixel_aspect_ratio=float(aspect) if aspect is not None else 1.0))
-    if max_pixels is not None and pixels > max_pixels:
-        raise _fail(path, f"its data windows hold {pixels} pixels, more than max_pixels={max_pixels}"
-                    " (pass a larger max_pixels, or None, to read it)")
-    if table_start + 8 * chunks > size:
-        raise _fail(path, f"the file is truncated: its {chunks} chunk offsets alone need"
-                    f" {8 * chunks} bytes past byte {table_start}, but it has {size}")
-    return parts
+        return flags, headers, f.tell(), size
+
+
+def _storage(path: str, attrs: dict, i: int, flags: int) -> str:
+    """How part ``i`` is stored (``"scanline"``, ``"tiled"``, ``"deepscanline"``, ``"deeptile"``)."""
+    if "type" in attrs:
+        storage = _STORAGE.get(_value(path, attrs, "type", "string", i))
+        if storage is None:
+            raise _fail(path, f"part {i} has an unknown type {attrs['type'][1]!r}")
+        return storage
+    if flags & (_MULTIPART | _NON_IMAGE):
+        raise _fail(path, f"part {i} lacks the required attribute 'type'")
+    return "tiled" if flags & _TILED else "scanline"
+
+
+def _part(path: str, i: int, attrs: dict, parts: int, flags: int) -> tuple[ExrHeader, int]:
+    """The checked header of part ``i`` and the number of its chunks (entries of the chunk table)."""
+    for name in _REQUIRED:
+        if name not in attrs:
+            raise _fail(path, f"part {i} lacks the required attribute {name!r}")
+    channels = _value(path, attrs, "channels", "chlist", i)
+    dw = _value(path, attrs, "dataWindow", "box2i", i)
+    dispw = _value(path, attrs, "displayWindow", "box2i", i)
+    _box(path, dw, "data window")
+    _box(path, dispw, "display window")
+    comp_id = _value(path, attrs, "compression", "compression", i)
+    if comp_id not in COMPRESSIONS:
+        raise _fail(path, f"part {i} has an unknown compression {comp_id}")
+    compression = COMPRESSIONS[comp_id]
+    line_order = _LINE_ORDERS.get(_value(path, attrs, "lineOrder", "lineOrder", i))
+    if line_order is None:
+        raise _fail(path, f"part {i} has an unknown line order")
+    storage = _storage(path, attrs, i, flags)
+    tiles = None
+    width, height = dw[2] - dw[0] + 1, dw[3] - dw[1] + 1
+    if storage in ("tiled", "deeptile"):
+        tx, ty, mode = _value(path, attrs, "tiles", "tiledesc", i)
+        if tx < 1 or ty < 1 or tx > (1 << 30) or ty > (1 << 30):
+            raise _fail(path, f"part {i} has an invalid tile size {tx}×{ty}")
+        tiles = (tx, ty)
+        chunks = math.ceil(width / tx) * math.ceil(height / ty)
+    else:
+        chunks = math.ceil(height / _LINES_PER_CHUNK.get(compression, 256))
+    for c in channels:
+        if dw[0] % c.x_sampling or dw[1] % c.y_sampling or width % c.x_sampling or height % c.y_sampling:
+            raise _fail(path, f"channel {c.name!r} has subsampling {c.x_sampling}×{c.y_sampling} that does"
+                        f" not divide the data window {dw}")
+    chroma = attrs.get("chromaticities")
+    name = attrs.get("name")
+    aspect = attrs["pixelAspectRatio"][1]
+    header = ExrHeader(
+        path=path, part=i, parts=parts, name=name[1] if name and name[0] == "string" else None,
+        storage=storage, compression=compression, data_window=dw, display_window=dispw,
+        channels=channels, chromaticities=chroma[1] if chroma and chroma[0] == "chromaticities" else None,
+        line_order=line_order, tile_size=tiles,
+        pixel_aspect_ratio=float(aspect) if aspect is not None else 1.0)
+    return header, chunks
 
 
 def select_part(headers: list[ExrHeader], part: int | str | None, accept) -> ExrHeader:
