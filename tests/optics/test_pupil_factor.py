@@ -48,7 +48,6 @@ def test_factor_is_the_formula(method, build, lens, z):
 def test_which_lens_cancels_which_path():
     thin, spherical = (lambda s: lens_path(s, 20e-3, "thin")), (lambda s: lens_path(s, 20e-3, "spherical"))
     from torchglare.optics.ochoa import ochoa_path
-    from torchglare.optics.fresnel import fresnel_path
 
     assert fresnel_cancels(GRID, 20e-3, thin) and not fresnel_cancels(GRID, 21e-3, thin)
     assert not fresnel_cancels(GRID, 20e-3, spherical) and not fresnel_cancels(GRID, 20e-3, None)
