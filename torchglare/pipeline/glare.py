@@ -143,8 +143,8 @@ def glare(
     :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
 
     The settings are listed here only: :class:`Glare` takes them from this signature
-    (:func:`torchglare.twins.module_settings`). Each call plans anew (the spectral PSF comes from the on-disk ``cache``); hold a :class:`Glare`
-    to keep the plans and the PSF in memory between calls.
+    (:func:`torchglare.twins.module_settings`). Each call plans anew (the spectral PSF comes from
+    the on-disk ``cache``); hold a :class:`Glare` to keep the plans and the PSF in memory between calls.
 
     Shape:
         ``(B, 3, H, W)`` or ``(3, H, W)`` linear RGB in, the same shape out.
