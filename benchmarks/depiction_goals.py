@@ -13,6 +13,11 @@ radius, needle contrast and coherence on the annulus 1.5× saturated … 0.8× f
   highlight, per bank entry (source gain 1000); and the per-batch cost against the previous default
   bank (65² kernels, taper 0.5), interleaved in one run.
 * ``demo``: ``torchglare demo --scene night``: median display value and the fraction of saturated pixels.
+* ``budget``: where the single source's needle contrast goes, stage by stage, on the display annulus
+  (in process, ``Glare`` with the CLI's defaults, float64): the kernel's own contrast (luminance
+  channel), :func:`~torchglare.spectral.depiction.needle_contrast`'s physical prediction at the
+  texture's retinal radii, the stimulus with glare (the 3×3 source convolved, and the same light
+  stamped at one pixel), and the display values of both.
 
 Writes ``depiction_goals.{md,csv,png}`` to ``--out`` (default ``benchmarks/results``).
 """
@@ -99,6 +104,57 @@ def random_glare(repeats: int) -> tuple[list[dict], dict]:
     return rows, pictures
 
 
+def budget() -> tuple[list[dict], dict]:
+    import math
+
+    from torchglare import Glare
+    from torchglare.analysis import needle_measure
+    from torchglare.response import glare_response
+    from torchglare.spectral.depiction import foveal_pitch, needle_contrast
+
+    im = torch.full((3, 768, 768), 0.05, dtype=torch.float64)
+    im[:, 383:386, 383:386] = 1e5
+    g = Glare(math.radians(20.0), ref_black=None, ref_white=None, depiction="fovea", progress=False)
+    display, info = g.forward_info(im)
+    c = (384, 384)
+    m = starburst_measure(display, c)
+    lo, hi = m.annulus
+    stim = info.stimulus[0].to(torch.float64)
+    psf = info.psf
+    kern = torch.cat([psf.lms, psf.rod]).to(torch.float64)
+    size = kern.shape[-1]
+    bg = stim[:, :40, :40].mean(dim=(-2, -1))
+    light = (stim - bg[:, None, None]).sum(dim=(-2, -1))
+    off = size // 2 - c[0]
+    stamped = bg[:, None, None] + light[:, None, None] * kern[:, off:off + 768, off:off + 768] / kern.sum(dim=(-2, -1))[:, None, None]
+    eye = info.plan.eye
+    pitch = foveal_pitch(eye.focal_length, eye.refractive_index)
+    radii = torch.linspace(lo, hi, 64, dtype=torch.float64)
+    predicted = float(needle_contrast(eye, pitch)(radii).mean())
+
+    def contrast(img, centre=c):
+        return float(needle_measure(img, lo, min(hi, img.shape[-1] // 2 - 2) if centre is None else hi,
+                                    centre=centre).mean_contrast)
+
+    def shown(s):
+        d = glare_response(s[None, :3], s[None, 3:], ref_black=info.ref_black, ref_white=info.ref_white,
+                           encoding="linear", check_finite=False).clamp(0, 1)[0]
+        return float(needle_measure(d.mean(0), lo, hi, centre=c).mean_contrast)
+
+    y = lambda s: 0.5 * (s[0] + s[1])  # noqa: E731
+    k_y = psf.luminance[0].to(torch.float64)
+    setting = f"pupil {eye.pupil_radius * 1e3:.2f} mm, annulus {lo:.0f}–{hi:.0f} px"
+    stages = [("kernel (luminance)", contrast(k_y, None)), ("physical model c(r) at the texture's radii", predicted),
+              ("stimulus Y, 3×3 source convolved", contrast(y(stim))),
+              ("stimulus Y, the same light stamped at one pixel", contrast(y(stamped))),
+              ("display, convolved", shown(stim)), ("display, stamped", shown(stamped))]
+    rows = [dict(case="contrast budget", setting=f"{name} ({setting})", contrast=v) for name, v in stages]
+    ratio = stages[4][1] / stages[0][1]
+    rows.append(dict(case="contrast budget", setting="kernel contrast the display goal 0.12 would need (convolved)",
+                     contrast=0.12 / ratio))
+    return rows, {}
+
+
 def demo(tmp: Path) -> tuple[list[dict], dict]:
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "torchglare.cli", "demo", "--scene", "night", "--out", str(tmp / "demo")],
@@ -138,24 +194,25 @@ def _fmt(v) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--only", choices=("single", "random_glare", "demo"), nargs="*")
+    p.add_argument("--only", choices=("single", "random_glare", "demo", "budget"), nargs="*")
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = p.parse_args()
-    cases = args.only or ["single", "random_glare", "demo"]
+    cases = args.only or ["single", "random_glare", "demo", "budget"]
     load0 = os.getloadavg()
     rows, pictures = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for case in cases:
             r, pics = {"single": lambda: single(Path(tmp)), "random_glare": lambda: random_glare(args.repeats),
-                       "demo": lambda: demo(Path(tmp))}[case]()
+                       "demo": lambda: demo(Path(tmp)), "budget": budget}[case]()
             rows += r
             pictures.update(pics)
             print(f"{case}: done", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    stem = "depiction_goals" if args.only is None else "depiction_goals_" + "_".join(cases)  # a subset keeps the full table
     fields = ["case", "setting", "background", "saturated_radius", "fade_radius", "saturated_fraction", "contrast",
               "coherence", "glare_contrast", "seconds", "median_seconds"]
-    with open(args.out / "depiction_goals.csv", "w", newline="") as f:
+    with open(args.out / f"{stem}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
@@ -168,9 +225,10 @@ def main() -> None:
           "Radii in display pixels; `background` is the median display value (demo: of the picture); "
           "`glare_contrast` the needle contrast of the display values minus the background. "
           "Seconds: the CLI call with a warm PSF cache (single, demo), or the best of the interleaved rounds "
-          "(RandomGlare batch).\n\n" + table + "\n![pictures](depiction_goals.png)\n")
-    (args.out / "depiction_goals.md").write_text(md)
-    _plot(pictures, args.out / "depiction_goals.png")
+          "(RandomGlare batch).\n\n" + table + (f"\n![pictures]({stem}.png)\n" if pictures else ""))
+    (args.out / f"{stem}.md").write_text(md)
+    if pictures:
+        _plot(pictures, args.out / f"{stem}.png")
     print(md)
 
 

@@ -34,6 +34,19 @@ def test_random_radial_streaks_are_coherent_and_contrasted():
     assert float(m.mean_contrast) > 0.5
 
 
+def test_width_is_the_arc_length_of_a_streak():
+    g = torch.Generator().manual_seed(2)
+    r, t = _polar()
+    k = 90  # streaks of random amplitude, each 2π/k wide in angle: 2πr/k of arc at radius r
+    amp = torch.rand(k, generator=g, dtype=torch.float64)
+    streaks = 0.1 + amp[((t + math.pi) / (2 * math.pi) * k).floor().long() % k]
+    m = needle_measure(streaks, 30, 120)
+    # a random step sequence's autocorrelation is the triangle 1 − |lag|/step: 1/2 at half a step
+    assert torch.allclose(m.width, 2 * math.pi * m.radii / k, rtol=0.15)
+    rings = 1.5 + torch.cos(r / 2.3)
+    assert float(needle_measure(rings + 1e-3 * streaks, 30, 120).mean_width) > 0  # defined for weak texture too
+
+
 def test_isotropic_speckle_has_low_coherence():
     g = torch.Generator().manual_seed(1)
     n = 301

@@ -69,4 +69,7 @@ def test_continued_texture_carries_the_needles_statistics(kernels):
     ref = needle_measure(t_big[0], 32, 58)
     assert float(got.mean_contrast) == pytest.approx(float(ref.mean_contrast), rel=0.3)
     assert float(got.mean_coherence) > 0.6
+    # and as wide across as computed needles: a copy stretched around the ring (the angle kept, not the
+    # arc length) was 2-6× wider at these radii while its contrast and coherence still passed
+    assert float(got.mean_width) == pytest.approx(float(ref.mean_width), rel=0.3)
     assert torch.allclose(ring_means(cont), torch.ones_like(cont))

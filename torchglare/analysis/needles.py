@@ -4,7 +4,10 @@ Along a circle of radius r about the source, a pattern of radial needles varies 
 angle (azimuthal contrast: std/mean of the values on the circle) and varies the same way on the
 next circle out (radial coherence: the correlation of the angular profiles on the circles r and
 ``ratio``·r). Rings have contrast 0; random radial streaks have coherence near 1; isotropic speckle
-has contrast but low coherence once ``(ratio − 1)·r`` exceeds its grain.
+has contrast but low coherence once ``(ratio − 1)·r`` exceeds its grain. The needles' width is the
+arc length over which the angular profile stays correlated (autocorrelation above 1/2, both sides):
+a needle of the pupil's grain λf/(2na) is that wide at every radius, while a texture stretched
+around the ring widens with r.
 """
 
 from __future__ import annotations
@@ -26,12 +29,15 @@ class NeedleMeasure:
         radii: ``(R,)`` circle radii, in the units of ``spacing`` (geometric, factor ``ratio``).
         contrast: ``(..., R)`` std/mean of the image on each circle.
         coherence: ``(..., R − 1)`` Pearson correlation of the angular profiles on circles k and k + 1.
+        width: ``(..., R)`` arc length (units of ``spacing``) over which each circle's angular
+            autocorrelation is above 1/2, both sides (the needles' width across).
         mean_contrast, mean_coherence: ``(...)`` their means over the annulus.
     """
 
     radii: torch.Tensor
     contrast: torch.Tensor
     coherence: torch.Tensor
+    width: torch.Tensor
 
     @property
     def mean_contrast(self) -> torch.Tensor:
@@ -41,10 +47,14 @@ class NeedleMeasure:
     def mean_coherence(self) -> torch.Tensor:
         return self.coherence.mean(dim=-1)
 
+    @property
+    def mean_width(self) -> torch.Tensor:
+        return self.width.mean(dim=-1)
+
     def summary(self) -> str:
         c, k = self.mean_contrast, self.mean_coherence
         fmt = lambda t: f"{float(t):.3f}" if t.numel() == 1 else str([round(float(v), 3) for v in t.reshape(-1)])  # noqa: E731
-        return f"needle contrast {fmt(c)}, radial coherence {fmt(k)} over r = {float(self.radii[0]):.4g}–{float(self.radii[-1]):.4g}"
+        return f"needle contrast {fmt(c)}, radial coherence {fmt(k)}, width {fmt(self.mean_width)} over r = {float(self.radii[0]):.4g}–{float(self.radii[-1]):.4g}"
 
 
 def needle_measure(image: torch.Tensor, r_min: float, r_max: float, *, spacing: float = 1.0,
@@ -97,4 +107,15 @@ def needle_measure(image: torch.Tensor, r_min: float, r_max: float, *, spacing: 
     num = (z[:, :-1] * z[:, 1:]).mean(dim=-1)
     den = std[:, :-1] * std[:, 1:]
     coherence = torch.where(den > 0, num / den.clamp_min(torch.finfo(torch.float64).tiny), torch.zeros_like(num))
-    return NeedleMeasure(radii * spacing, contrast.reshape(*lead, count), coherence.reshape(*lead, count - 1))
+    # angular autocorrelation (circular, by FFT) → the first lag below 1/2, linearly interpolated
+    spec = torch.fft.rfft(z, dim=-1)
+    acf = torch.fft.irfft(spec.abs() ** 2, n=n, dim=-1)[..., : n // 2 + 1]
+    acf = acf / acf[..., :1].clamp_min(torch.finfo(torch.float64).tiny)
+    below = acf < 0.5
+    first = torch.where(below.any(-1), below.to(torch.int8).argmax(-1), torch.full_like(mean, n // 2, dtype=torch.int64))
+    a0 = acf.gather(-1, (first - 1).clamp_min(0)[..., None])[..., 0]
+    a1 = acf.gather(-1, first[..., None])[..., 0]
+    lag = (first - 1).clamp_min(0) + ((a0 - 0.5) / (a0 - a1).clamp_min(1e-12)).clamp(0, 1)
+    width = 2 * lag * (2 * math.pi / n) * radii[None, :].to(lag.device)
+    return NeedleMeasure(radii * spacing, contrast.reshape(*lead, count), coherence.reshape(*lead, count - 1),
+                         (width * spacing).reshape(*lead, count))

@@ -37,7 +37,7 @@ FOVEA_ARCMIN = 0.5
 """Foveal cone spacing in arcminutes (visual angle): the finest detail the depiction keeps."""
 
 _INNER, _OUTER = 0.45, 0.9  # the annulus (fractions of the foveal window's radius) that is copied outward
-_FADE = 0.25  # fraction of each period cross-faded into the next
+_FADE = 0.25  # the most of each period (in log radius) cross-faded from the previous one
 _GOLDEN = math.pi * (3 - math.sqrt(5))  # rotation between copies: no two periods line up
 _BANDWIDTH = 0.2  # β: the relative spectral width over which a needle's speckle is averaged
 
@@ -100,13 +100,34 @@ def _smear(r: torch.Tensor) -> torch.Tensor:
     return r.clamp_min(1.0).rsqrt()
 
 
+def _ring_std(texture: torch.Tensor) -> torch.Tensor:
+    """``(C, M//2 + 1)`` std of ``texture − 1`` on each one-pixel ring (index = radius in pixels)."""
+    m = texture.shape[-1]
+    idx, counts = ring_bins(m, m, (m // 2, m // 2), device=texture.device)
+    dev2 = ((texture - 1.0) ** 2).reshape(texture.shape[0], -1)
+    sums = torch.zeros(texture.shape[0], counts.numel(), dtype=torch.float64, device=texture.device).index_add_(1, idx, dev2)
+    return torch.sqrt(sums / counts)[:, : m // 2 + 1]
+
+
+def _lerp(table: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``table`` ``(C, R)`` read at fractional indices ``x`` (any shape) by linear interpolation: ``(C, *x.shape)``."""
+    x = x.clamp(0, table.shape[-1] - 1)
+    i = x.floor().to(torch.int64).clamp(max=table.shape[-1] - 2)
+    t = x - i
+    return table[:, i] * (1 - t) + table[:, i + 1] * t
+
+
 def continue_texture(texture: torch.Tensor, size: int, contrast=None) -> torch.Tensor:
     """A needle texture ``(C, M, M)`` continued to ``(C, size, size)`` (see the module docstring).
 
-    Inside radius ``0.9·(M//2)`` it is the texture itself; beyond, period k copies the annulus
-    ``0.45–0.9·(M//2)`` rotated by k golden angles, each period cross-faded into the next, its
-    deviation from 1 scaled by ``contrast(r) / contrast(r_source)`` (radii in pixels; default
-    ``r^(-1/2)``, :func:`needle_contrast` for an eye).
+    Inside radius ``r_b = 0.9·(M//2)`` it is the texture itself. Beyond, period k (radii
+    ``r_b·2^(k−1)`` to ``r_b·2^k``) is the annulus ``r_a = 0.45·(M//2)`` … ``r_b`` scaled radially by
+    ``2^k`` — so needles lengthen with the radius, as the spectral smear makes them — with arc lengths
+    kept (the ring is ``2^k`` turns of the source ring, each rotated by its own multiple of the golden
+    angle), so needles keep their width; the start of each period is cross-faded (power-preserving) from the previous one,
+    read past ``r_b``. On every ring the deviation from 1 is scaled to the source ring's own std times
+    ``contrast(r) / contrast(r_source)`` (radii in pixels; default ``r^(-1/2)``, :func:`needle_contrast`
+    for an eye), so resampling does not smooth the needles away.
     """
     c, m = texture.shape[0], texture.shape[-1]
     if m % 2 == 0 or size % 2 == 0:
@@ -116,41 +137,49 @@ def continue_texture(texture: torch.Tensor, size: int, contrast=None) -> torch.T
         return texture[:, lo:lo + size, lo:lo + size]
     half = m // 2
     r_a, r_b = _INNER * half, _OUTER * half
-    period = r_b - r_a
+    log_q = math.log(r_b / r_a)
+    fade = min(_FADE, math.log(half / r_b) / log_q)  # the previous copy is read past r_b, up to the window's edge
     dev = texture.device
     coords = torch.arange(size, dtype=torch.float64, device=dev) - size // 2
     yy, xx = torch.meshgrid(coords, coords, indexing="ij")
     r = torch.sqrt(xx**2 + yy**2)
-    theta = torch.atan2(yy, xx)
+    theta = torch.atan2(yy, xx) % (2 * math.pi)
     t64 = texture.to(torch.float64)
+    src_std = _ring_std(t64)
 
-    def sample(k: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """The texture at source radius ``r_a + u·period``, rotated by ``k`` golden angles: ``(C, size, size)``."""
-        rs = r_a + u * period
-        ang = theta + _GOLDEN * k
-        gx = rs * torch.cos(ang) / half
-        gy = rs * torch.sin(ang) / half
-        grid = torch.stack([gx, gy], dim=-1)[None]  # align_corners: ±1 are the outer pixels, ±half from the centre
-        return F.grid_sample(t64[None], grid, mode="bilinear", align_corners=True)[0]
+    def sample(k: torch.Tensor, rs: torch.Tensor) -> torch.Tensor:
+        """The texture at source radius ``rs = r / 2^k``, arc lengths kept: the ring at r is ``2^k``
+        turns of the source ring, each from its own rotation (``(C, size, size)``)."""
+        turns = theta * torch.exp2(k)
+        j = torch.floor(turns / (2 * math.pi))
+        ang = turns - 2 * math.pi * j + _GOLDEN * (k + 17 * j)
+        grid = torch.stack([rs * torch.cos(ang) / half, rs * torch.sin(ang) / half], dim=-1)[None]
+        return F.grid_sample(t64[None], grid, mode="bicubic", align_corners=True)[0]  # ±1: ±half from the centre
 
     beyond = r > r_b
-    s = (r - r_b).clamp_min(0.0) / period  # periods past the copied annulus
+    s = torch.log(r.clamp_min(r_b) / r_b) / log_q  # periods past the copied annulus
     k = torch.floor(s) + 1
     u = s - torch.floor(s)
-    cur = sample(k, u)
-    # the first _FADE of a period fades in from the previous one (which continues past its annulus)
-    w = (u / _FADE).clamp(0.0, 1.0)
-    prev_u = (u + 1.0).clamp(max=1.0 / period * (half - r_a))  # the previous copy, read a little past r_b
-    prev = sample(k - 1, prev_u)
-    mix = 1 + (w * (cur - 1) + (1 - w) * (prev - 1)) / torch.sqrt(w**2 + (1 - w) ** 2)
-    # the needles' contrast at r relative to the copied radius
-    r_src = r_a + u * period
+    r_cur = r_a * torch.exp(u * log_q)
+    r_prev = (r_b * torch.exp(u * log_q)).clamp(max=float(half))
+    cur, prev = sample(k, r_cur), sample(k - 1, r_prev)
+    w = (u / fade).clamp(0.0, 1.0)
+    norm = torch.sqrt(w**2 + (1 - w) ** 2)
+    mix = (w * (cur - 1) + (1 - w) * (prev - 1)) / norm
+    # the std each ring should have: the source rings' own, times the needles' contrast at r relative to theirs
     contrast_at = _smear if contrast is None else contrast
-    radii = torch.cat([r_src[beyond], r[beyond]])
+    radii = torch.cat([r_cur[beyond], r_prev[beyond], r[beyond]])
+    n = int(beyond.sum())
     values = contrast_at(radii)
-    gain = torch.ones_like(r)
-    gain[beyond] = values[radii.numel() // 2:] / values[: radii.numel() // 2].clamp_min(1e-12)
-    mix = 1 + (mix - 1) * gain
+    g_cur, g_prev = torch.zeros_like(r), torch.zeros_like(r)
+    g_cur[beyond] = values[2 * n:] / values[:n].clamp_min(1e-12)
+    g_prev[beyond] = values[2 * n:] / values[n:2 * n].clamp_min(1e-12)
+    target2 = ((w * g_cur * _lerp(src_std, r_cur)) ** 2 + ((1 - w) * g_prev * _lerp(src_std, r_prev)) ** 2) / norm**2
+    idx, counts = ring_bins(size, size, (size // 2, size // 2), device=dev)
+    per_ring = lambda v: torch.zeros(c, counts.numel(), dtype=torch.float64, device=dev).index_add_(  # noqa: E731
+        1, idx, v.reshape(c, -1).to(torch.float64).expand(c, -1))
+    gain = torch.sqrt(per_ring(target2.expand(c, -1, -1)) / per_ring(mix**2).clamp_min(1e-300))
+    mix = 1 + mix * gain[:, idx].reshape(c, size, size)
     big = torch.ones(c, size, size, dtype=torch.float64, device=dev)
     lo = size // 2 - half
     big[:, lo:lo + m, lo:lo + m] = t64
