@@ -8,8 +8,11 @@ visibility — and takes the variation along each ring from the kernel computed 
 pitch, each of its pixels drawn as one display pixel. The needles are thus magnified by
 ``display pitch / foveal pitch`` across, while the energy per ring stays physical.
 
-Beyond the foveal kernel's own window the needle texture is continued with rotated copies of its
-outer annulus (radially periodic, power-preserving cross-fades), its deviation from 1 scaled by
+Beyond the foveal kernel's own window the needle texture is continued with copies of its outer
+annulus scaled radially by 2, 4, 8, … (needles lengthen with the radius, as the spectral smear
+makes them) with arc lengths kept (needles keep their width across: each ring is several turns of
+the source ring, each rotated by its own golden-angle multiple), power-preserving cross-fades
+between the copies, and each ring's deviation from 1 scaled to the source ring's std times
 ``c(r) / c(r_source)``, the needles' relative contrast at the two radii (:func:`needle_contrast`):
 ``c² = h(2 − h) / (1 + β·ρ/w)``. ``h(ρ)`` is the particles' share of the ensemble-mean light
 (:mod:`~torchglare.spectral.halo`; the rest is the pupil's azimuthally uniform Airy pattern, so the
