@@ -3,20 +3,31 @@
 Implements Sun & Baranoski, "Glare Pattern Depiction" (ACM TOG 44(6), 2025): a propagation stage
 (``torchglare.optics``: Rayleigh–Sommerfeld, Ochoa and Fresnel PSFs by FFT or Chirp-Z) and a
 response stage (``torchglare.response``: TVI → brightness → display).
+
+The subpackages are imported when first used (``torchglare.optics``, ``from torchglare import Glare``),
+so that ``import torchglare`` and ``torchglare --help`` do not pay for torch, kornia and colour-science.
 """
 
-import warnings as _warnings
-
-with _warnings.catch_warnings():
-    # colour-science warns on import when matplotlib is absent; torchglare needs none of its plots,
-    # and the warning would be printed once per DataLoader worker. Import it here, quietly, first.
-    _warnings.filterwarnings("ignore", message='"Matplotlib" related API features are not available',
-                             module=r"colour(\.|$)")
-    import colour as _colour  # noqa: F401
-
-from . import augment, cache, colorimetry, errors, eye, io, optics, response, spectral
-from .pipeline import Glare, glare
+import importlib as _importlib
 
 __version__ = "0.1.0"
 
-__all__ = ["augment", "cache", "colorimetry", "errors", "eye", "io", "optics", "response", "spectral", "Glare", "glare", "__version__"]
+_SUBMODULES = ("augment", "cache", "colorimetry", "errors", "eye", "io", "optics", "response", "spectral")
+_FROM_PIPELINE = ("Glare", "glare")
+_OTHERS = ("analysis", "batch", "cli", "commands", "distributed", "pipeline", "render", "scenes", "validation", "viewer")
+
+__all__ = [*_SUBMODULES, *_FROM_PIPELINE, "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES or name in _OTHERS:
+        return _importlib.import_module(f"{__name__}.{name}")
+    if name in _FROM_PIPELINE:
+        value = getattr(_importlib.import_module(f"{__name__}.pipeline"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

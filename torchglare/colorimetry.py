@@ -22,10 +22,75 @@ from colour-science.
 
 from __future__ import annotations
 
-import colour
+import importlib
+import sys
+import warnings
+
 import numpy as np
 
 from .errors import ParameterError
+
+# colour-science's package imports colour.plotting, hence matplotlib (about 1 s on 2 cores), which
+# torchglare never uses. While it is imported here, matplotlib (and what colour.plotting mocks in its
+# place) cannot be imported; afterwards the mocks and colour.plotting are dropped, and
+# ``colour.plotting`` is imported afresh, with the real matplotlib, the first time someone uses it.
+_PLOTTING = ("matplotlib", "mpl_toolkits", "cycler")
+_NOTICE = '"Matplotlib" related API features are not available'
+
+
+class _NoPlotting:
+    """A meta-path finder that refuses matplotlib (as if it were not installed)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in _PLOTTING:
+            raise ImportError(f"{name} is not imported while torchglare imports colour-science")
+        return None
+
+
+def _plotting_on_demand(inner) -> None:
+    """Forget colour.plotting (built on mocks) and import it again when it is first asked for."""
+    for name in [n for n in sys.modules if n == "colour.plotting" or n.startswith("colour.plotting.")]:
+        del sys.modules[name]
+    inner.__dict__.pop("plotting", None)
+    previous = inner.__dict__.get("__getattr__")
+
+    def __getattr__(name: str):
+        if name == "plotting":
+            return importlib.import_module("colour.plotting")
+        if previous is not None:
+            return previous(name)
+        raise AttributeError(f"module 'colour' has no attribute {name!r}")
+
+    inner.__getattr__ = __getattr__
+
+
+def _import_colour():
+    """colour-science, imported quietly and, unless matplotlib is already loaded, without it."""
+    if "colour" in sys.modules:
+        return sys.modules["colour"]
+    block = "matplotlib" not in sys.modules
+    finder = _NoPlotting()
+    with warnings.catch_warnings():
+        # the notice colour prints when matplotlib is absent (or blocked here): torchglare needs none of its
+        # plots, and it would be printed once per DataLoader worker
+        warnings.filterwarnings("ignore", message=_NOTICE, module=r"colour(\.|$)")
+        if block:
+            sys.meta_path.insert(0, finder)
+        try:
+            import colour
+        finally:
+            if block:
+                sys.meta_path.remove(finder)
+                from unittest.mock import MagicMock
+
+                for name in [n for n, m in sys.modules.items() if n.split(".")[0] in _PLOTTING and isinstance(m, MagicMock)]:
+                    del sys.modules[name]
+    if block:
+        _plotting_on_demand(getattr(colour, "_module", colour))  # colour's ModuleAPI wraps the module
+    return colour
+
+
+colour = _import_colour()
 
 __all__ = [
     "K_M",

@@ -60,13 +60,27 @@ class GlareRun:
     timings: dict = field(default_factory=dict)
 
 
-def uncapped_plan(glare, image: torch.Tensor):
-    """The plan of ``glare`` for ``image`` ``(3, H, W)`` without its caps (planning is cheap)."""
+def uncapped_plan(glare, image: torch.Tensor, plan=None):
+    """The plan of ``glare`` for ``image`` ``(3, H, W)`` without its caps.
+
+    ``plan``: the capped plan, if known. When none of the caps bound it (fewer wavelengths, a smaller
+    window and a smaller pupil grid than their caps), it is the uncapped plan too and is returned as it
+    is; otherwise the plan is made again without caps (about 0.5 s: the planner's mean profiles)."""
     import copy
 
+    if plan is not None and _caps_free(glare, plan):
+        return plan
     free = copy.copy(glare)
     free.max_wavelengths, free.max_window, free.max_pupil_size = None, None, 1 << 20
     return free.plan(image[None])
+
+
+def _caps_free(glare, plan) -> bool:
+    """Whether no cap of ``glare`` bound ``plan``: a bound cap leaves its value at the cap (the window at
+    ``max_window`` or the odd size below it), so anything below the cap was planned without it."""
+    return ((glare.max_wavelengths is None or plan.wavelength_count < glare.max_wavelengths)
+            and (glare.max_window is None or plan.out.size < glare.max_window - 1)
+            and plan.grid.size < glare.max_pupil_size)
 
 
 def run_glare(glare, image: torch.Tensor, *, psf=None, threshold: float | None = None) -> GlareRun:
@@ -79,7 +93,7 @@ def run_glare(glare, image: torch.Tensor, *, psf=None, threshold: float | None =
     lms = info.stimulus[0, :3]
     m = torch.as_tensor(lms_to_rgb_matrix(), dtype=lms.dtype, device=lms.device)
     hdr = torch.einsum("rc,chw->rhw", m, lms)
-    free = uncapped_plan(glare, image) if info.plan is not None else None
+    free = uncapped_plan(glare, image, info.plan) if info.plan is not None else None
     return GlareRun(display, hdr, info, free, dict(info.timings))
 
 

@@ -22,7 +22,7 @@ __all__ = ["Canvas", "rgb_of", "luminance_row"]
 
 def luminance_row(colourspace: str = "sRGB") -> torch.Tensor:
     """The ``(3,)`` float64 weights of linear RGB → photopic luminance Y (colour-science's matrix)."""
-    import colour
+    from ..colorimetry import colour  # colour-science without its plotting stack
 
     return torch.as_tensor(colour.RGB_COLOURSPACES[colourspace].matrix_RGB_to_XYZ[1], dtype=torch.float64)
 
