@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["MemoCache", "cache_dir", "cache_key", "load", "store", "tensor_digest"]
+__all__ = ["MemoCache", "cache_dir", "cache_key", "code_version", "load", "prune", "store", "tensor_digest"]
 
 _SCHEMA = 1
 
@@ -99,17 +99,61 @@ def cache_key(kind: str, **params) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:40]
 
 
-def load(folder: Path | None, key: str) -> dict | None:
-    """The entry stored under ``key``, or ``None`` (also for an unreadable entry, which is then recomputed)."""
+def code_version(*parts: str) -> str:
+    """SHA-256 (hex, 16 digits) of the source files of torchglare's ``parts`` (``"spectral"``, a package,
+    or ``"cache.py"``, a module), for keys of entries derived by code that may change between versions:
+    any edit of those files is a cache miss."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for part in parts:
+        path = root / part
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        for f in files:
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def prune(folder: Path | None, prefix: str, keep: int) -> int:
+    """Delete all but the ``keep`` most recently used entries whose keys start with ``prefix`` (their
+    modification time: :func:`load` with ``touch=True`` renews it); returns how many were deleted."""
+    if folder is None or not folder.is_dir():
+        return 0
+
+    def used(path: Path) -> float:
+        try:
+            return path.stat().st_mtime
+        except FileNotFoundError:  # deleted by another process meanwhile
+            return -math.inf
+
+    entries = sorted(folder.glob(f"{prefix}*.pt"), key=used, reverse=True)
+    deleted = 0
+    for path in entries[max(0, int(keep)):]:
+        try:
+            path.unlink()
+            deleted += 1
+        except FileNotFoundError:
+            pass
+    return deleted
+
+
+def load(folder: Path | None, key: str, *, touch: bool = False) -> dict | None:
+    """The entry stored under ``key``, or ``None`` (also for an unreadable entry, which is then recomputed).
+    ``touch``: mark a found entry as just used (for :func:`prune`)."""
     if folder is None:
         return None
     path = folder / f"{key}.pt"
     if not path.is_file():
         return None
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        entry = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # a damaged entry is a cache miss, never an error
         return None
+    if touch:
+        try:
+            os.utime(path)
+        except OSError:  # read-only cache folder: the entry is still good
+            pass
+    return entry
 
 
 def store(folder: Path | None, key: str, entry: dict) -> Path | None:

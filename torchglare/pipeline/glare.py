@@ -23,8 +23,8 @@ from ..response.colour import mix_channels
 from ..spectral import SpectralPSF, spectral_psf
 from ..spectral.plan import GlarePlan, glare_threshold, plan_glare
 from ..optics.sampling import band_limited_supersample
-from ..spectral.depiction import depict_psf, foveal_pitch
-from ..spectral.tail import extend_psf
+from ..spectral.depiction import foveal_pitch
+from .derived_psf import derived_psf
 from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
 from .sources import add_glare, clamp_unit
@@ -372,10 +372,8 @@ class Glare(nn.Module):
                 also = ((Grid(plan.out.size, plan.out.size * fovea), s),)
             got = spectral_psf(plan.eye, plan.grid, out=plan.out, supersample=plan.supersample, also=also, **kw)
             psf, foveal = got if also else (got, None)
-            if plan.tail is not None:
-                psf = extend_psf(psf, plan.eye, plan.tail.size)
-            if foveal is not None:
-                psf = depict_psf(psf, foveal, plan.eye)
+            psf = derived_psf(psf, plan.eye, tail=None if plan.tail is None else plan.tail.size, foveal=foveal,
+                              cache=self.cache)  # extend_psf, depict_psf (on disk beside the raw PSFs)
             self._psf, self._psf_key = psf, key
         return self._psf.to(device)
 
