@@ -11,11 +11,11 @@ spectral_psf's default switched off before the command line starts:
 * ``kernel L1``: the largest Σ|k − k_exact|/Σk_exact over the L, M, S, rod channels of the PSFs each run
   stored in its cache (matched by window).
 
-Cases: a 1000×1000 photograph (CandleGlass from ``/work/shared/data/openexr-images``, centre crop, resized;
+Cases: ``torchglare --help`` (start-up: the parser imports the viewer's options, hence torch); a 1000×1000 photograph (CandleGlass from ``/work/shared/data/openexr-images``, centre crop, resized;
 skipped if absent) at ``--fov 40``; a 3×3-pixel source of 1e5 cd/m² on 0.05 cd/m², 768², ``--fov 20``;
 ``torchglare demo`` (first run).
 
-    python -m benchmarks.render_cost [--no-exact] [--cases photo src3 demo demo-quick src3-capped] [--name NAME]
+    python -m benchmarks.render_cost [--no-exact] [--cases help photo src3 demo demo-quick src3-capped] [--name NAME]
 
 ``demo-quick`` (``demo --quick``) and ``src3-capped`` (the 3×3 source with ``--max-pupil-size 1024
 --max-window 101``) are small enough to run the exact path beside the default on a loaded machine.
@@ -65,6 +65,8 @@ def make_inputs(folder: Path, cases) -> dict:
                                              align_corners=False)[0].clamp_min(0)
         write_exr(folder / "photo.exr", im, pixel_type="float")
         made["photo"] = ["photo.exr", "--fov", "40"]
+    if "help" in cases:
+        made["help"] = []
     if "demo" in cases:
         made["demo"] = []
     if "demo-quick" in cases:
@@ -92,6 +94,8 @@ def run_cli(code: str, args: list[str], cwd: Path, cache: Path) -> dict:
 
 def command(case: str, args: list[str], tag: str) -> tuple[list[str], list[str]]:
     """The command line of a run and the output files it writes (relative to the work folder)."""
+    if case == "help":
+        return ["--help"], []
     if case.startswith("demo"):
         return ["demo", "--out", f"{case}-{tag}", *args], [f"{case}-{tag}"]
     return ["render", args[0], f"{case}-{tag}.png", *args[1:], "--exr", f"{case}-{tag}-hdr.exr", "--quiet"], \
@@ -113,6 +117,14 @@ def _kernels(cache: Path) -> dict:
         if isinstance(e, dict) and "lms" in e and "out" in e:
             found[tuple(e["out"])] = torch.cat([e["lms"], e["rod"]]).double()
     return found
+
+
+def _png_delta(work: Path, a: list[str], b: list[str]):
+    """Largest difference (1/255) between the PNGs of two runs of one command (0 when the cache changes nothing)."""
+    if not a:
+        return 0
+    x, y = _pngs(work / a[0]), _pngs(work / b[0])
+    return max(int(np.abs(x[k] - y[k]).max()) for k in x if k in y) if x else float("nan")
 
 
 def errors(work: Path, fast_out: list[str], exact_out: list[str], fast_cache: Path, exact_cache: Path) -> dict:
@@ -142,17 +154,19 @@ def run(cases, exact: bool, save=None) -> list[dict]:
             for tag, code in [("fast", FAST)] + ([("exact", EXACT)] if exact else []):
                 cache = work / f"cache-{case}-{tag}"
                 cmd, outs[tag] = command(case, args, tag)
+                again, outs_again = command(case, args, f"{tag}-cached")
                 load0 = os.getloadavg()[0]
                 first = run_cli(code, cmd, work, cache)
-                second = run_cli(code, cmd, work, cache)
+                second = run_cli(code, again, work, cache)
                 rows.append(dict(case=case, path=tag, command="torchglare " + " ".join(cmd), uncached_s=first["wall"],
                                  user_s=first["user"], sys_s=first["sys"], sys_over_user=first["sys"] / max(first["user"], 1e-9),
-                                 cached_s=second["wall"], cached_cpu_s=second["user"] + second["sys"], load_start=load0,
+                                 cached_s=second["wall"], cached_cpu_s=second["user"] + second["sys"],
+                                 **{"cached png Δ (1/255)": _png_delta(work, outs[tag], outs_again)}, load_start=load0,
                                  load_end=os.getloadavg()[0]))
                 print(rows[-1], flush=True)
                 if save is not None:
                     save(rows)
-            if exact:
+            if exact and outs["fast"]:
                 err = errors(work, outs["fast"], outs["exact"], work / f"cache-{case}-fast", work / f"cache-{case}-exact")
                 ref = rows[-1]["uncached_s"]
                 for r in rows[-2:]:
@@ -180,8 +194,8 @@ def write(rows: list[dict], header: str, name: str = "render_cost") -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--no-exact", action="store_true", help="skip the exact path (and the error columns)")
-    p.add_argument("--cases", nargs="+", default=["photo", "src3", "demo"],
-                   choices=["photo", "src3", "demo", "demo-quick", "src3-capped"])
+    p.add_argument("--cases", nargs="+", default=["help", "photo", "src3", "demo"],
+                   choices=["help", "photo", "src3", "demo", "demo-quick", "src3-capped"])
     p.add_argument("--name", default="render_cost", help="results file name (benchmarks/results/NAME.{md,csv})")
     args = p.parse_args()
     start = os.getloadavg()
@@ -192,9 +206,9 @@ def main() -> None:
               f"{os.cpu_count()} cores, torch {torch.__version__}, commit {commit}. Load average (1/5/15 min) "
               f"{'/'.join(f'{x:.2f}' for x in start)} at the start, {'/'.join(f'{x:.2f}' for x in os.getloadavg())} at "
               f"the end; {time.perf_counter() - t0:.0f} s in all. Command: `python -m benchmarks.render_cost"
-              f"{' --no-exact' if args.no_exact else ''}{' --cases ' + ' '.join(args.cases) if args.cases != ['photo', 'src3', 'demo'] else ''}"
+              f"{' --no-exact' if args.no_exact else ''}{' --cases ' + ' '.join(args.cases) if args.cases != ['help', 'photo', 'src3', 'demo'] else ''}"
               f"{' --name ' + args.name if args.name != 'render_cost' else ''}`. uncached/cached: wall clock of the command (start-up "
-              f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run); cached_cpu: user + sys of the cached run. "
+              f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run); cached_cpu: user + sys of the cached run; cached png Δ: its PNGs against the uncached run's, in 1/255 (the cache must change nothing). "
               f"fast: the default (spectral scaling); exact: one propagation per wavelength (spectral_psf's "
               f"anchor_waves=None), same session. Errors of fast against exact: png Δ, the largest PNG difference in "
               f"1/255; hdr L1, Σ|Δ|/Σ of the --exr output; kernel L1, the largest channel's Σ|Δk|/Σk of the cached PSFs.")
