@@ -47,3 +47,18 @@ def test_matplotlib_loaded_first_is_left_alone():
     code = ("import matplotlib; matplotlib.use('Agg')\nimport sys, torchglare.colorimetry, colour\n"
             "print('colour.plotting' in sys.modules, type(colour.plotting.plot_single_sd).__name__)")
     assert _run(code) == "True function"
+
+
+def test_help_imports_no_library():
+    code = ("import sys\nfrom torchglare.cli import main\nrc = main(['--help'])\n"
+            "print(rc, sorted(m for m in ('torch', 'colour', 'kornia', 'numpy') if m in sys.modules))")
+    assert _run(code).splitlines()[-1] == "0 []"
+
+
+def test_the_help_lines_of_unbuilt_subcommands_are_the_built_ones():
+    """``torchglare --help`` (subcommands as help lines only) says what the full parser says."""
+    from torchglare.cli import _COMMANDS, _parser
+
+    assert _parser("").format_help() == _parser().format_help()
+    for name in _COMMANDS:  # one built in full, the others as lines: the same listing
+        assert _parser(name).format_help() == _parser().format_help()
