@@ -113,21 +113,26 @@ def code_version(*parts: str) -> str:
     return h.hexdigest()[:16]
 
 
-def prune(folder: Path | None, prefix: str, keep: int) -> int:
-    """Delete all but the ``keep`` most recently used entries whose keys start with ``prefix`` (their
-    modification time: :func:`load` with ``touch=True`` renews it); returns how many were deleted."""
+def prune(folder: Path | None, prefix: str, keep: int, max_bytes: float = math.inf) -> int:
+    """Keep the most recently used entries whose keys start with ``prefix`` — at most ``keep`` of them and
+    at most ``max_bytes`` together — and delete the others (recency: the modification time, which
+    :func:`load` with ``touch=True`` renews); returns how many were deleted."""
     if folder is None or not folder.is_dir():
         return 0
 
-    def used(path: Path) -> float:
+    def stat(path: Path) -> tuple[float, int]:
         try:
-            return path.stat().st_mtime
+            st = path.stat()
+            return st.st_mtime, st.st_size
         except FileNotFoundError:  # deleted by another process meanwhile
-            return -math.inf
+            return -math.inf, 0
 
-    entries = sorted(folder.glob(f"{prefix}*.pt"), key=used, reverse=True)
-    deleted = 0
-    for path in entries[max(0, int(keep)):]:
+    entries = sorted(((stat(p), p) for p in folder.glob(f"{prefix}*.pt")), key=lambda e: e[0][0], reverse=True)
+    deleted, total = 0, 0
+    for i, ((_, size), path) in enumerate(entries):
+        total += size
+        if i < int(keep) and total <= max_bytes:
+            continue
         try:
             path.unlink()
             deleted += 1

@@ -122,3 +122,24 @@ def test_glare_reads_its_derived_kernels_on_a_second_run(tmp_path, monkeypatch):
     monkeypatch.setattr(dp, "extend_psf", refuse)
     monkeypatch.setattr(dp, "depict_psf", refuse)
     assert torch.equal(Glare(0.35, **kw)(image), first)
+
+
+def test_prune_keeps_the_newest_within_count_and_bytes(tmp_path):
+    import os
+
+    for i, size in enumerate([100, 200, 300, 400]):  # entry 3 the newest
+        path = tmp_path / f"k-{i}.pt"
+        path.write_bytes(b"x" * size)
+        os.utime(path, (1000 + i, 1000 + i))
+    (tmp_path / "other.pt").write_bytes(b"x" * 1000)  # another kind: never pruned here
+    assert cache.prune(tmp_path, "k-", keep=3, max_bytes=750) == 2  # 400 + 300 fit, + 200 would not
+    assert sorted(p.name for p in tmp_path.glob("*.pt")) == ["k-2.pt", "k-3.pt", "other.pt"]
+    assert cache.prune(tmp_path, "k-", keep=1) == 1 and (tmp_path / "k-3.pt").is_file()
+
+
+def test_a_kernel_larger_than_the_budget_is_not_stored(raw, monkeypatch):
+    folder, psf, fovea = raw
+    monkeypatch.setattr(dp, "MAX_BYTES", 1000)
+    got = dp.derived_psf(psf, EYE, tail=31, foveal=fovea, cache=folder)
+    _same(got, depict_psf(extend_psf(psf, EYE, 31), fovea, EYE))
+    assert _derived(folder) == []

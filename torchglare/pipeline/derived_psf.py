@@ -6,7 +6,8 @@ Deriving them takes about 2 s for a 1000² photograph (the tail's mean profiles,
 run; read back, 0.1 s. An entry's key holds the raw PSFs' own keys (everything the propagation depended
 on), the eye, the tail's size, and the version of the code that derives them (:func:`~torchglare.cache.
 code_version` of the spectral, optics and eye packages): an edit of that code is a miss, never a stale
-kernel. At most :data:`KEEP` such entries are kept, the least recently used deleted first.
+kernel. At most :data:`KEEP` such entries, :data:`MAX_BYTES` together, are kept, the least recently used
+deleted first.
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ from ..spectral import SpectralPSF
 from ..spectral.depiction import depict_psf
 from ..spectral.tail import extend_psf
 
-__all__ = ["KEEP", "derived_psf"]
+__all__ = ["KEEP", "MAX_BYTES", "derived_psf"]
 
 KEEP = 16
-"""Derived kernels kept on disk (a 1000² photograph's, with a 953² tail, take 29 MB in float64)."""
+"""Derived kernels kept on disk (a 1000² photograph's, with a 953² tail, take 18 MB)."""
+MAX_BYTES = 2**30
+"""Their total size on disk; a kernel larger than this alone (a tail of ~7000² pixels) is not stored."""
 PREFIX = "derived-"
 _CODE = ("spectral", "optics", "eye", "colorimetry.py", "cache.py", "pipeline/derived_psf.py")
 
@@ -63,6 +66,7 @@ def derived_psf(psf: SpectralPSF, eye, *, tail: int | None = None, foveal: Spect
         entry = dict(out._entry(), info_json=json.dumps(out.info))
     except TypeError:  # an info value JSON cannot hold: keep the result, cache nothing
         return out
-    _cache.store(folder, key, entry)
-    _cache.prune(folder, PREFIX, KEEP)
+    if sum(t.numel() * t.element_size() for t in entry.values() if hasattr(t, "numel")) <= MAX_BYTES:
+        _cache.store(folder, key, entry)
+        _cache.prune(folder, PREFIX, KEEP, MAX_BYTES)
     return out
