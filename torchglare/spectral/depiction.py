@@ -160,28 +160,34 @@ def continue_texture(texture: torch.Tensor, size: int, contrast=None) -> torch.T
         return F.grid_sample(t64[None], grid, mode="bicubic", align_corners=True)[0]  # ±1: ±half from the centre
 
     beyond = r > r_b
-    s = torch.log(r.clamp_min(r_b) / r_b) / log_q  # periods past the copied annulus
-    k = torch.floor(s) + 1
-    u = s - torch.floor(s)
-    r_cur = r_a * torch.exp(u * log_q)
-    r_prev = (r_b * torch.exp(u * log_q)).clamp(max=float(half))
+    idx, counts = ring_bins(size, size, (size // 2, size // 2), device=dev)
+
+    def per_ring(v: torch.Tensor) -> torch.Tensor:
+        """Sums over each one-pixel ring of ``v`` ``(C | 1, size, size)``: ``(C | 1, R)``."""
+        flat = v.reshape(v.shape[0], -1)
+        return torch.zeros(flat.shape[0], counts.numel(), dtype=torch.float64, device=dev).index_add_(1, idx, flat)
+
+    def periods(radius: torch.Tensor):
+        """Source radii of the current and previous copy and the cross-fade weight at ``radius``."""
+        s = torch.log(radius.clamp_min(r_b) / r_b) / log_q  # periods past the copied annulus
+        k, u = torch.floor(s) + 1, s - torch.floor(s)
+        r_cur = r_a * torch.exp(u * log_q)
+        return k, r_cur, (r_cur * (r_b / r_a)).clamp(max=float(half)), (u / fade).clamp(0.0, 1.0)
+
+    k, r_cur, r_prev, w = periods(r)
     cur, prev = sample(k, r_cur), sample(k - 1, r_prev)
-    w = (u / fade).clamp(0.0, 1.0)
     norm = torch.sqrt(w**2 + (1 - w) ** 2)
     mix = (w * (cur - 1) + (1 - w) * (prev - 1)) / norm
     # the std each ring should have: the source rings' own, times the needles' contrast at r relative to theirs
+    # (all of it a function of the ring's radius, evaluated once per ring)
+    ring_r = (per_ring(r[None]) / counts)[0]
+    _, rc, rp, wr = periods(ring_r)
     contrast_at = _smear if contrast is None else contrast
-    radii = torch.cat([r_cur[beyond], r_prev[beyond], r[beyond]])
-    n = int(beyond.sum())
-    values = contrast_at(radii)
-    g_cur, g_prev = torch.zeros_like(r), torch.zeros_like(r)
-    g_cur[beyond] = values[2 * n:] / values[:n].clamp_min(1e-12)
-    g_prev[beyond] = values[2 * n:] / values[n:2 * n].clamp_min(1e-12)
-    target2 = ((w * g_cur * _lerp(src_std, r_cur)) ** 2 + ((1 - w) * g_prev * _lerp(src_std, r_prev)) ** 2) / norm**2
-    idx, counts = ring_bins(size, size, (size // 2, size // 2), device=dev)
-    per_ring = lambda v: torch.zeros(c, counts.numel(), dtype=torch.float64, device=dev).index_add_(  # noqa: E731
-        1, idx, v.reshape(c, -1).to(torch.float64).expand(c, -1))
-    gain = torch.sqrt(per_ring(target2.expand(c, -1, -1)) / per_ring(mix**2).clamp_min(1e-300))
+    n = ring_r.numel()
+    values = contrast_at(torch.cat([rc, rp, ring_r]))
+    g_cur, g_prev = values[2 * n:] / values[:n].clamp_min(1e-12), values[2 * n:] / values[n:2 * n].clamp_min(1e-12)
+    target2 = ((wr * g_cur * _lerp(src_std, rc)) ** 2 + ((1 - wr) * g_prev * _lerp(src_std, rp)) ** 2) / (wr**2 + (1 - wr) ** 2)
+    gain = torch.sqrt(target2 * counts / per_ring(mix**2).clamp_min(1e-300))
     mix = 1 + mix * gain[:, idx].reshape(c, size, size)
     big = torch.ones(c, size, size, dtype=torch.float64, device=dev)
     lo = size // 2 - half
