@@ -12,12 +12,12 @@ cosine to 0 at ``r₁ = r₀ + F``) and ``K_far = K − K_near``, so no light is
   ``K_far`` tent-filtered and sampled every ``s`` pixels (its sum kept exactly), and interpolated
   back bilinearly (the adjoint of the splat), so the far field is ``K_far`` blurred by three tents
   (variance ``s²/2`` per axis) and shifted by nothing;
-* the near field's FFT is computed in float64 (the rest in the kernels' dtype), the result returned
-  in the sources' dtype: in float32 its round-off, about 1e-7 of the brightest source's light at
-  every pixel within reach, shows on dark pixels next to headlights (9.5/255 of display white on
-  the demo's night scene with the full-resolution float32 convolution, 0.63/255 with the split,
-  ``benchmarks/pipeline_cost.py``); the far kernel holds no peak, and its coarse FFT's round-off
-  stays far below that in float32;
+* the near field (:class:`~torchglare.pipeline.near_field.NearField`) is convolved in the kernels'
+  dtype with the bright sources' core in float64 on tiles: a plain float32 FFT's round-off, about 1e-7
+  of the brightest source's light at every pixel within reach, shows on dark pixels next to headlights
+  (9.5/255 of display white on the demo's night scene with the full-resolution float32 convolution,
+  ``benchmarks/pipeline_cost.py``); the far kernel holds no peak, and its coarse FFT's round-off stays
+  far below that in float32;
 * the far field is then scaled, per image and channel, to the light that the full-resolution
   ``K_far`` puts on the image (``Σ_p S(p)·A(p)``, ``A`` from the kernel's summed-area table), so
   each channel's total is that of :func:`fft_convolve` to round-off.
@@ -38,6 +38,7 @@ import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
 from .convolve import KernelSpectrum
+from .near_field import NearField
 
 __all__ = ["Split", "choose_split", "FarFieldConvolution", "tail_slope"]
 
@@ -112,34 +113,54 @@ def _tent(s: int, dtype, device) -> torch.Tensor:
     return (1 - u.abs() / s).to(dtype=dtype, device=device)
 
 
+def _splat_axis(x: torch.Tensor, t: torch.Tensor, dim: int) -> torch.Tensor:
+    """:func:`_splat` along one axis ``dim`` (−1 or −2) of ``n·s`` pixels onto ``n + 2`` nodes (``s`` from the
+    tent ``t``): pixel ``k`` of block ``j``, ``d = k + ½ − s/2`` from its node, gives ``1 − |d|/s`` to node ``j``
+    and ``|d|/s`` to the neighbour on its side, as one ``(…, s) @ (s, 3)`` product per block (a single pass
+    over the frame, no padded copy).
+
+    Shape:
+        ``(*, n·s)`` (``dim = −1``) or ``(*, n·s, W)`` (``dim = −2``) → the same with ``n + 2`` at ``dim``.
+    """
+    s = t.numel() // 2
+    k = torch.arange(s, dtype=torch.float64)
+    d = (k + 0.5 - s / 2).abs() / s
+    weights = torch.stack([torch.where(2 * k < s, d, 0.0), 1 - d, torch.where(2 * k >= s, d, 0.0)])  # low, own, high
+    weights = weights.to(dtype=x.dtype, device=x.device).T
+    n = x.shape[dim] // s
+    if dim == -1:
+        parts = x.unflatten(-1, (n, s)) @ weights  # (*, n, 3)
+    else:
+        parts = (x.unflatten(-2, (n, s)).transpose(-1, -2) @ weights).transpose(-2, -3)  # (*, n, W, 3) → (*, W, n, 3)
+    low, own, high = parts.unbind(-1)
+    out = own.new_zeros(*own.shape[:-1], n + 2)
+    out[..., 1 : n + 1] = own
+    out[..., :n] += low
+    out[..., 2:] += high
+    return out if dim == -1 else out.transpose(-1, -2)
+
+
 def _splat(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     """Bilinear splat of ``x`` (``(*, H, W)``, sides multiples of s) onto the ``(H/s + 2) × (W/s + 2)``
-    nodes at the blocks' centres (a ghost row and column of nodes beyond each border): a strided
-    convolution with the tent, separably.
+    nodes at the blocks' centres (a ghost row and column of nodes beyond each border), separably.
 
     Shape:
         ``(*, H, W)`` → ``(*, H/s + 2, W/s + 2)``.
     """
-    s = t.numel() // 2
-    lead, (h, w) = x.shape[:-2], x.shape[-2:]
-    y = F.pad(x.reshape(-1, 1, h, w), (3 * s // 2,) * 4)
-    y = F.conv2d(y, t.reshape(1, 1, -1, 1), stride=(s, 1))
-    y = F.conv2d(y, t.reshape(1, 1, 1, -1), stride=(1, s))
-    return y.reshape(*lead, h // s + 2, w // s + 2)
+    return _splat_axis(_splat_axis(x, t, -2), t, -1)
 
 
 def _interpolate(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """Bilinear interpolation from the nodes to the pixels: the adjoint of :func:`_splat`.
+    """Bilinear interpolation from the nodes to the pixels: the adjoint of :func:`_splat`
+    (``F.interpolate``'s half-pixel bilinear on the nodes with their ghosts, the ghosts' blocks cut off).
 
     Shape:
         ``(*, n + 2, m + 2)`` → ``(*, s·n, s·m)``.
     """
     s = t.numel() // 2
     lead, (hn, wn) = y.shape[:-2], y.shape[-2:]
-    x = F.conv_transpose2d(y.reshape(-1, 1, hn, wn), t.reshape(1, 1, -1, 1), stride=(s, 1))
-    x = F.conv_transpose2d(x, t.reshape(1, 1, 1, -1), stride=(1, s))
-    p = 3 * s // 2
-    return x[..., p : p + s * (hn - 2), p : p + s * (wn - 2)].reshape(*lead, s * (hn - 2), s * (wn - 2))
+    x = F.interpolate(y.reshape(-1, 1, hn, wn), scale_factor=s, mode="bilinear", align_corners=False)
+    return x[..., s : s * (hn - 1), s : s * (wn - 1)].reshape(*lead, s * (hn - 2), s * (wn - 2))
 
 
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
@@ -208,28 +229,40 @@ class FarFieldConvolution:
         keep = 0.5 + 0.5 * torch.cos(math.pi * ((rho - split.radius) / split.fade).clamp(0.0, 1.0))
         near = (k64[..., ry - r1 : ry + r1 + 1, rx - r1 : rx + r1 + 1] * keep[ry - r1 : ry + r1 + 1, rx - r1 : rx + r1 + 1])
         far = k64 * (1 - keep)  # K − K_near: the two parts sum to K exactly
-        self.near = KernelSpectrum(near, self.height, self.width)
+        self.near = NearField(near, self.height, self.width, kernels.dtype)
         self.rows, self.cols = -(-self.height // s) * s, -(-self.width // s) * s  # padded to whole blocks
         self.coarse = KernelSpectrum(_coarse_kernel(far, s).to(kernels.dtype), self.rows // s + 2, self.cols // s + 2)
         self.on_image = _on_image(far, self.height, self.width).to(kernels.dtype)
         self.tent = _tent(s, kernels.dtype, kernels.device)
+        # each node's weights on the image's pixels, per axis (its share of the far field's light on the image)
+        self.node_rows, self.node_cols = (
+            _splat_axis((torch.arange(n, dtype=torch.float64, device=kernels.device) < m).double()[None], self.tent.double(), -1)[0]
+            for n, m in ((self.rows, self.height), (self.cols, self.width)))
 
     @property
     def nbytes(self) -> int:
         return self.near.nbytes + self.coarse.nbytes + self.on_image.numel() * self.on_image.element_size()
 
+    def _coarse_field(self, sources: torch.Tensor) -> torch.Tensor:
+        """The far field on the nodes (in the sources' dtype): the sources splatted and convolved with the coarse kernel."""
+        h, w = self.height, self.width
+        padded = sources if (self.rows, self.cols) == (h, w) else F.pad(sources, (0, self.cols - w, 0, self.rows - h))
+        nodes = _splat(padded, self.tent.to(sources.dtype))
+        return self.coarse(nodes.to(self.coarse.dtype)).to(sources.dtype)
+
     def far_field(self, sources: torch.Tensor) -> torch.Tensor:
         """The far field alone (in the kernels' dtype), before its light is scaled to the full-resolution one's."""
-        h, w = self.height, self.width
-        t = self.tent.to(sources.dtype)
-        nodes = _splat(F.pad(sources, (0, self.cols - w, 0, self.rows - h)), t)
-        return _interpolate(self.coarse(nodes.to(self.coarse.dtype)).to(sources.dtype), t)[..., :h, :w]
+        return _interpolate(self._coarse_field(sources), self.tent.to(sources.dtype))[..., : self.height, : self.width]
 
-    def __call__(self, sources: torch.Tensor) -> torch.Tensor:
+    def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None) -> torch.Tensor:
+        """``level``: the near field's bright level (:func:`~torchglare.pipeline.near_field.bright_level` of the
+        scene's stimulus, ``(*B, C, 1, 1)``); ``None``: from the sources."""
         if sources.shape[-2:] != (self.height, self.width):
             raise ValueError(f"prepared for {self.height}×{self.width} images, got {tuple(sources.shape[-2:])}")
-        far = self.far_field(sources)
-        target = (sources * self.on_image.to(sources.dtype)).sum((-2, -1), keepdim=True, dtype=torch.float64)
-        got = far.sum((-2, -1), keepdim=True, dtype=torch.float64)
+        coarse = self._coarse_field(sources)
+        # the light the interpolated far field puts on the image, on the nodes: Σ_m y_m · (its pixels' weights)
+        got = torch.einsum("...yx,y,x->...", coarse.double(), self.node_rows, self.node_cols)[..., None, None]
+        target = (sources * self.on_image.to(sources.dtype)).sum((-2, -1), keepdim=True).double()
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
-        return self.near(sources.double()).to(sources.dtype) + far * scale.to(sources.dtype)
+        far = _interpolate(coarse * scale.to(sources.dtype), self.tent.to(sources.dtype))[..., : self.height, : self.width]
+        return self.near(sources, level).add_(far)

@@ -13,6 +13,7 @@ import torch
 
 from .convolve import KernelSpectrum, _check
 from .far_field import FarFieldConvolution, choose_split, tail_slope
+from .near_field import bright_level
 from .support import source_support
 
 __all__ = ["add_glare", "prepare_convolution", "source_support", "clamp_unit"]
@@ -81,7 +82,10 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
     else:
         convolve = cache.get(owners, (h, w, stimulus.dtype, stimulus.device, smooth), prepare)
     sources = stimulus * weight if gain is None else stimulus * (weight * gain)
-    spread = convolve(sources)
+    if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
+        spread = convolve(sources, bright_level(stimulus))
+    else:
+        spread = convolve(sources)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
     return spread + stimulus * (1.0 - weight)

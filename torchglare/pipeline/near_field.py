@@ -1,0 +1,137 @@
+"""The near field of the multi-resolution split in float32, with the bright sources' round-off kept off
+dark pixels.
+
+A float32 FFT convolution's round-off, about 1e-7 of its largest values, lands on every pixel within
+the padded frame: next to 1e5–1e6 cd/m² lamps it swamps a 0.02 cd/m² road (9.5/255 of display white on
+the demo's night scene). Its size follows the peak of the transformed signal, so the light is split
+exactly, ``S = S_dim + S_bright`` (``S_dim = min(S, L)``, ``L`` a level set from the scene's dark
+pixels, :func:`bright_level`), and the near kernel ``K = K_core + K_ring`` (``K_core`` its central
+``(2r_c + 1)²`` square, ``K_ring`` the rest):
+
+    K ⊛ S = K ⊛ S_dim + K_ring ⊛ S_bright + K_core ⊛ S_bright
+
+* the first two in the working dtype at full resolution, their spectra added before the one inverse
+  FFT: ``S_dim`` is bounded by ``L``, and ``K_ring`` holds no peak (its L2 norm is 0.4 % of ``K``'s on
+  the demo's kernel), so neither term's round-off reaches the dark pixels' level;
+* the third, which holds the bright light's peaks, in float64 on the ``b × b`` tiles (``b = 2r_c``) that
+  contain a bright pixel, each by an FFT of ``(b + 2r_c)²``, added back at its place.
+
+Where the tiles would cost more than a quarter of the full-resolution FFT (a scene whose bright
+pixels are everywhere), or the working dtype is float64, the near field is convolved in float64 at full
+resolution instead. ``benchmarks/pipeline_cost.py`` measures the display error against the float64
+full-resolution convolution.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ..optics.czt import next_fast_len
+from .convolve import KernelSpectrum
+
+__all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
+
+CORE_RADIUS = 16  # r_c: the bright light's core (the Airy core and first rings) convolved in float64
+BRIGHT_FACTOR = 1e4  # L = BRIGHT_FACTOR × the geometric mean of the scene's stimulus, per channel
+MAX_TILE_FRACTION = 0.25  # beyond this share of the full-resolution FFT's samples, the float64 near field
+
+
+def bright_level(stimulus: torch.Tensor, factor: float = BRIGHT_FACTOR, floor: float = 1e-6) -> torch.Tensor:
+    """``L``: ``factor`` times the geometric mean of ``stimulus`` (values below ``floor`` taken as ``floor``)
+    per image and channel, from every 4th row and column. Light above ``L`` is convolved as bright.
+
+    Shape:
+        ``(*B, C, H, W)`` → ``(*B, C, 1, 1)``, no gradient.
+    """
+    with torch.no_grad():
+        sample = stimulus[..., ::4, ::4].clamp_min(floor)
+        return sample.log().mean((-2, -1), keepdim=True, dtype=torch.float64).exp().mul_(factor).to(stimulus.dtype)
+
+
+class NearField:
+    """``near ⊛ sources`` for ``height × width`` images, the working dtype ``dtype``; the near kernel given
+    in float64 (its spectra prepared once: full and ring in ``dtype``, core in float64 at the tile size).
+    ``split``: the bright/dim split (default: unless ``dtype`` is float64, where one float64 FFT is exact enough).
+
+    Shape:
+        ``near``: ``(*, C, M_y, M_x)`` float64, odd sides; call with ``(*B, C, H, W)`` → ``(*B, C, H, W)``.
+    """
+
+    def __init__(self, near: torch.Tensor, height: int, width: int, dtype: torch.dtype,
+                 core_radius: int = CORE_RADIUS, split: bool | None = None):
+        self.height, self.width, self.dtype = int(height), int(width), dtype
+        self.full64 = None
+        if not (dtype != torch.float64 if split is None else split):
+            self.full64 = KernelSpectrum(near, self.height, self.width)
+            return
+        cy, cx = near.shape[-2] // 2, near.shape[-1] // 2
+        r = self.core_radius = min(int(core_radius), cy, cx)
+        self.full = KernelSpectrum(near.to(dtype), self.height, self.width)
+        core = near[..., cy - r : cy + r + 1, cx - r : cx + r + 1]
+        ring = near.clone()
+        ring[..., cy - r : cy + r + 1, cx - r : cx + r + 1] = 0
+        self.ring = torch.fft.rfft2(ring[..., cy - self.full.ry : cy + self.full.ry + 1,
+                                         cx - self.full.rx : cx + self.full.rx + 1].to(dtype), s=self.full.padded)
+        self.tile = 2 * r
+        self.tile_fft = next_fast_len(self.tile + 2 * r)
+        self.core = torch.fft.rfft2(core, s=(self.tile_fft, self.tile_fft))
+        self._near64 = near  # for the float64 fallback, prepared when first needed
+
+    @property
+    def nbytes(self) -> int:
+        if self.full64 is not None:
+            return self.full64.nbytes
+        return self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near64))
+
+    def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None) -> torch.Tensor:
+        """``level``: ``L`` (:func:`bright_level`, ``(*B, C, 1, 1)``); ``None``: from ``sources`` themselves."""
+        if self.full64 is not None:
+            return self.full64(sources.to(torch.float64)).to(sources.dtype)
+        level = bright_level(sources) if level is None else level
+        tiles = self._tiles(sources > level)
+        if tiles.shape[0] * self.tile_fft**2 > MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
+            self.full64 = KernelSpectrum(self._near64, self.height, self.width)
+            return self.full64(sources.to(torch.float64)).to(sources.dtype)
+        return self.split(sources, level, tiles)
+
+    def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
+        """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles holding a bright pixel."""
+        b = self.tile
+        mask = bright.reshape(-1, *bright.shape[-3:]).any(-3, keepdim=True).to(torch.float32)
+        return (F.max_pool2d(mask, b, stride=b, ceil_mode=True)[:, 0] > 0).nonzero()
+
+    def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None) -> torch.Tensor:
+        """``S_dim ⊛ K + S_bright ⊛ K_ring`` in the sources' dtype plus ``S_bright ⊛ K_core`` in float64 on
+        ``tiles`` (all that hold a light above ``level`` where ``None``)."""
+        if tiles is None:
+            tiles = self._tiles(sources > level)
+        h, w = self.height, self.width
+        full = self.full
+        dim = torch.minimum(sources, level)
+        bright = sources - dim
+        spec = torch.fft.rfft2(dim, s=full.padded).mul_(full.spectrum)
+        spec.addcmul_(torch.fft.rfft2(bright, s=full.padded), self.ring)
+        out = torch.fft.irfft2(spec, s=full.padded)[..., full.ry : full.ry + h, full.rx : full.rx + w]
+        if tiles.shape[0] == 0:
+            return out
+        lead = out.shape[:-3]
+        flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
+        b, r, n = self.tile, self.core_radius, self.tile_fft
+        blocks = torch.stack([F.pad(flat_bright[i, :, ty * b : ty * b + b, tx * b : tx * b + b],
+                                    (0, b - min(b, w - tx * b), 0, b - min(b, h - ty * b)))
+                              for i, ty, tx in tiles.tolist()]).to(torch.float64)
+        core = self.core.reshape(-1, *self.core.shape[-3:])
+        if core.shape[0] > 1:  # per-image kernels: each tile's own
+            core = core[tiles[:, 0]]
+        spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., : b + 2 * r, : b + 2 * r]
+        spread = spread.to(out.dtype)
+        pieces = []
+        for k, (i, ty, tx) in enumerate(tiles.tolist()):
+            y0, x0 = ty * b - r, tx * b - r  # the tile's output starts r pixels before it
+            ys, xs = max(y0, 0), max(x0, 0)
+            ye, xe = min(y0 + b + 2 * r, h), min(x0 + b + 2 * r, w)
+            pieces.append((i, ys, ye, xs, xe, spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]))
+        for i, ys, ye, xs, xe, piece in pieces:
+            flat_out[i, :, ys:ye, xs:xe] += piece
+        return flat_out.reshape(*lead, *out.shape[-3:])
