@@ -147,7 +147,11 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
     src = (stim * mask).double().sum((-2, -1))
     conv = module.plans.kernels.entries
     used = next(iter(conv.values()))[1] if conv else None
-    out = {"split": str(used.split) if isinstance(used, FarFieldConvolution) else "none (full resolution)",
+    near = "float32, the bright light's core in float64 on tiles"
+    if isinstance(used, FarFieldConvolution) and used.near.full64 is not None:
+        near = "float64"
+    out = {"split": (f"{used.split}, near field {near}" if isinstance(used, FarFieldConvolution)
+                     else "none (full resolution)"),
            "energy": float(((ours - truth).abs() / src).max())}
     for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64)):
         d = (x - ref).abs().amax(-3)

@@ -39,7 +39,7 @@ def test_split_is_exact_in_float64():
     ref = fft_convolve(x, k)
     op = NearField(k, H, W, torch.float64, core_radius=6, split=True)  # the decomposition in float64 throughout
     level = torch.full((2, 2, 1, 1), 1.0, dtype=torch.float64)
-    tiles = op._tiles(x > level)
+    tiles = op._tiles((x > level).double())
     assert tiles.shape[0] == 7  # the corner, the border, the headlight (4), the lone lamp (at the right edge)
     out = op.split(x, level)
     assert torch.allclose(out, ref, rtol=1e-10, atol=1e-12 * float(ref.max()))

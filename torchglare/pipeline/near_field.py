@@ -89,27 +89,32 @@ class NearField:
         if self.full64 is not None:
             return self.full64(sources.to(torch.float64)).to(sources.dtype)
         level = bright_level(sources) if level is None else level
-        tiles = self._tiles(sources > level)
+        dim = torch.minimum(sources, level)
+        bright = sources - dim
+        tiles = self._tiles(bright)
         if tiles.shape[0] * self.tile_fft**2 > MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
             self.full64 = KernelSpectrum(self._near64, self.height, self.width)
             return self.full64(sources.to(torch.float64)).to(sources.dtype)
-        return self.split(sources, level, tiles)
+        return self.split(sources, level, tiles, (dim, bright))
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
-        """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles holding a bright pixel."""
+        """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
+        the level, or a mask of it) is not zero."""
         b = self.tile
-        mask = bright.reshape(-1, *bright.shape[-3:]).any(-3, keepdim=True).to(torch.float32)
-        return (F.max_pool2d(mask, b, stride=b, ceil_mode=True)[:, 0] > 0).nonzero()
+        peak = F.max_pool2d(bright.detach().reshape(-1, *bright.shape[-3:]).to(torch.float32), b, stride=b, ceil_mode=True)
+        return (peak.amax(-3) > 0).nonzero()
 
-    def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None) -> torch.Tensor:
+    def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None,
+              parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """``S_dim ⊛ K + S_bright ⊛ K_ring`` in the sources' dtype plus ``S_bright ⊛ K_core`` in float64 on
-        ``tiles`` (all that hold a light above ``level`` where ``None``)."""
+        ``tiles`` (all that hold a light above ``level`` where ``None``); ``parts``: ``(S_dim, S_bright)`` if known."""
+        dim, bright = parts if parts is not None else (torch.minimum(sources, level), None)
+        if bright is None:
+            bright = sources - dim
         if tiles is None:
-            tiles = self._tiles(sources > level)
+            tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
-        dim = torch.minimum(sources, level)
-        bright = sources - dim
         spec = torch.fft.rfft2(dim, s=full.padded).mul_(full.spectrum)
         spec.addcmul_(torch.fft.rfft2(bright, s=full.padded), self.ring)
         out = torch.fft.irfft2(spec, s=full.padded)[..., full.ry : full.ry + h, full.rx : full.rx + w]

@@ -88,7 +88,7 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
         spread = convolve(sources)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
-    return spread + stimulus * (1.0 - weight)
+    return torch.addcmul(spread, stimulus, 1.0 - weight)  # one pass, no full-size temporary
 
 
 def clamp_unit(x: torch.Tensor) -> torch.Tensor:

@@ -156,7 +156,7 @@ def _value_plain(x: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
     return r.clamp(0.0, 1.0) + s_mid * _horner(t, fit.poly) + (s - s_mid) * fit.slope
 
 
-_CHUNK = 1 << 17  # elements per cache-sized block of the eager CPU passes (0.5 MB in float32)
+_CHUNK = 1 << 19  # elements per cache-sized block of the eager CPU passes (2 MB in float32: 16 blocks a 1080p channel triple, fewer thread-pool rounds than 0.5 MB blocks on a loaded machine)
 
 
 def _blockwise(x: torch.Tensor, kernel) -> torch.Tensor:
