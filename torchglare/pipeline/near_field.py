@@ -117,7 +117,10 @@ class NearField:
         full = self.full
         spec = torch.fft.rfft2(dim, s=full.padded).mul_(full.spectrum)
         spec.addcmul_(torch.fft.rfft2(bright, s=full.padded), self.ring)
-        out = torch.fft.irfft2(spec, s=full.padded)[..., full.ry : full.ry + h, full.rx : full.rx + w]
+        # the inverse along the columns, then along the rows only for the image's rows (the 2-D c2r would
+        # also copy the whole spectrum first)
+        rows = torch.fft.ifft(spec, dim=-2)[..., full.ry : full.ry + h, :]
+        out = torch.fft.irfft(rows, n=full.padded[1], dim=-1)[..., full.rx : full.rx + w]
         if tiles.shape[0] == 0:
             return out
         lead = out.shape[:-3]
