@@ -39,6 +39,7 @@ at L = 0, at the joints and at 10¹² cd/m², and exact at the joints themselves
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,18 +157,33 @@ def _value_plain(x: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
     return r.clamp(0.0, 1.0) + s_mid * _horner(t, fit.poly) + (s - s_mid) * fit.slope
 
 
-_CHUNK = 1 << 19  # elements per cache-sized block of the eager CPU passes (2 MB in float32: 16 blocks a 1080p channel triple, fewer thread-pool rounds than 0.5 MB blocks on a loaded machine)
+_CHUNK = 1 << 15  # elements per cache-sized block of the eager CPU passes (128 kB in float32): at ATen's grain
+# size, so each pass on a block runs in its thread without a thread-pool round
 
 
 def _blockwise(x: torch.Tensor, kernel) -> torch.Tensor:
     """``x`` overwritten with ``kernel(x)``, block by block on the CPU: the dozen elementwise passes
-    of a kernel then stay in cache instead of streaming the whole frame through memory each time
-    (about 2× faster on a 1080p frame). ``x`` must be this function's caller's own temporary.
-    Under ``torch.compile`` the kernel runs whole: the compiler fuses the passes itself."""
+    of a kernel then stay in cache instead of streaming the whole frame through memory each time.
+    The blocks are shared among ``torch.get_num_threads()`` threads, each taking the next free block:
+    no pass waits for the others (on a shared machine, a thread-pool round per pass waits for its
+    slowest thread; 3–10× slower on a loaded 2-core machine). ``x`` must be this function's caller's own
+    temporary. Under ``torch.compile`` the kernel runs whole: the compiler fuses the passes itself."""
     if torch.compiler.is_compiling() or x.device.type != "cpu" or not x.is_contiguous() or x.numel() <= 2 * _CHUNK:
         return kernel(x)
-    for part in x.view(-1).split(_CHUNK):
-        part.copy_(kernel(part))
+    grad = torch.is_grad_enabled()
+
+    def run(part: torch.Tensor) -> None:
+        with torch.set_grad_enabled(grad):  # grad mode is per thread
+            part.copy_(kernel(part))
+
+    parts = x.view(-1).split(_CHUNK)
+    workers = min(torch.get_num_threads(), len(parts))
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(run, parts))
+    else:
+        for part in parts:
+            run(part)
     return x
 
 
