@@ -15,7 +15,7 @@ cosine to 0 at ``r₁ = r₀ + F``) and ``K_far = K − K_near``, so no light is
 * the near field (:class:`~torchglare.pipeline.near_field.NearField`) is convolved in the kernels'
   dtype with the bright sources' core in float64 on tiles: a plain float32 FFT's round-off, about 1e-7
   of the brightest source's light at every pixel within reach, shows on dark pixels next to headlights
-  (9.5/255 of display white on the demo's night scene with the full-resolution float32 convolution,
+  (4.5–9.5/255 of display white on the demo's night scene with the full-resolution float32 convolution,
   ``benchmarks/pipeline_cost.py``); the far kernel holds no peak, and its coarse FFT's round-off stays
   far below that in float32;
 * the far field is then scaled, per image and channel, to the light that the full-resolution

@@ -2,7 +2,7 @@
 dark pixels.
 
 A float32 FFT convolution's round-off, about 1e-7 of its largest values, lands on every pixel within
-the padded frame: next to 1e5–1e6 cd/m² lamps it swamps a 0.02 cd/m² road (9.5/255 of display white on
+the padded frame: next to 1e5–1e6 cd/m² lamps it swamps a 0.02 cd/m² road (4.5–9.5/255 of display white on
 the demo's night scene). Its size follows the peak of the transformed signal, so the light is split
 exactly, ``S = S_dim + S_bright`` (``S_dim = min(S, L)``, ``L`` a level set from the scene's dark
 pixels, :func:`bright_level`), and the near kernel ``K = K_core + K_ring`` (``K_core`` its central
