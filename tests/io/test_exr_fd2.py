@@ -159,3 +159,36 @@ def test_threads_and_processes(shared_data):
     assert sorted(lines) == sorted(expected), [line for line in lines if line not in expected][:5]
     assert [line for line in lines if line.startswith("marker")] == expected[:40]  # order kept
     assert lines[-1] == "end"
+
+
+_RACE = textwrap.dedent("""
+    import os, sys, threading
+    from torchglare.io.fd_capture import BindingOutput
+
+    sys.setswitchinterval(1e-6)  # the writer runs in every gap the capture's reads leave
+
+    def writer():
+        for i in range(20000):
+            os.write(2, f"w {i}\\n".encode())
+
+    t = threading.Thread(target=writer)
+    t.start()
+    while t.is_alive():  # captures back to back while the other thread writes
+        with BindingOutput("lib.exr") as out:
+            os.write(2, b"lib.exr: (EXR_ERR_CORRUPT_CHUNK) damaged\\n")
+        assert out.messages == ["(EXR_ERR_CORRUPT_CHUNK) damaged"], out.messages
+    t.join()
+""")
+
+
+def test_output_written_while_the_capture_is_read_is_not_lost():
+    """Another thread's writes move the capture file's shared offset to its end (O_APPEND): a capture
+    read by seek(0) + read() lost what came before such a write (about one run in five of the
+    threads test); read at explicit offsets, every line arrives, once, and in order but for what
+    lands between the capture's last read and the return of descriptor 2."""
+    r = subprocess.run([sys.executable, "-c", _RACE], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stderr.splitlines()
+    assert sorted(lines) == sorted(f"w {i}" for i in range(20000))
+    late = sum(int(a.split()[1]) > int(b.split()[1]) for a, b in zip(lines, lines[1:]))
+    assert late <= 20  # in order but for the moments between a capture's last read and its end

@@ -8,7 +8,9 @@ lines (:attr:`BindingOutput.messages`, to be folded into an :class:`~torchglare.
 writes every other line (another thread's output during the block) back to the real descriptor 2.
 
 Thread safety: descriptor 2 is shared by the whole process, so captures are serialised by one lock;
-output of other threads during a capture is delayed to its end, never lost. A line another thread
+output of other threads during a capture is delayed to its end, never lost, and passed on in order
+(what another thread writes in the microseconds between the capture's last read and the return of
+descriptor 2 arrives after what it writes next). A line another thread
 writes in two pieces (``print`` writes its text and its newline as two writes) can be split by a
 capture that starts between them: both pieces arrive, the second at the capture's end. Process safety: each
 process has its own descriptor table (a DataLoader worker's capture does not touch its parent's); a
@@ -23,6 +25,7 @@ import os
 import sys
 import tempfile
 import threading
+import time
 
 __all__ = ["BindingOutput"]
 
@@ -59,11 +62,14 @@ class _Capture:
 
 
 _FORK_WAIT = 5.0  # seconds a fork waits for a running capture to end
+_PASSES = 8  # reads of the capture file before descriptor 2 is given back
+_IN_FLIGHT = 1e-3  # seconds given to writes under way when descriptor 2 is given back
 
 
 def _append_only(fd: int) -> None:
     """Writes through ``fd`` (and descriptor 2, which shares its file description) go to the end
-    whatever the read position: reading the file during the capture cannot overwrite its start."""
+    whatever the file's offset: a write during the capture cannot overwrite what came before it
+    (the file is read at explicit offsets, :meth:`BindingOutput._read`)."""
     try:
         import fcntl
     except ImportError:  # not POSIX: a write racing the first read may land at its start (not tested there)
@@ -120,13 +126,37 @@ class BindingOutput:
                 pass
             # pass the other output on to the real descriptor before giving it back, so it keeps its
             # place before what other threads write next; then what came in meanwhile
-            self._tmp.seek(0)
-            self._forward(self._tmp.read(), _CAPTURE.saved)
+            end = 0
+            for _ in range(_PASSES):  # whole lines, until the file stops growing (a writer may never stop)
+                data, _ = self._read(end)
+                cut = data.rfind(b"\n") + 1
+                if not cut:
+                    break
+                self._forward(data[:cut], _CAPTURE.saved)
+                end += cut
             os.dup2(_CAPTURE.saved, 2)
-            self._forward(self._tmp.read(), 2)
+            data, end = self._read(end)
+            time.sleep(_IN_FLIGHT)  # a write that found descriptor 2 still redirected lands in the file
+            self._forward(data + self._read(end)[0], 2)
         finally:
             self._release()
         return False
+
+    def _read(self, start: int) -> tuple[bytes, int]:
+        """The capture file from byte ``start`` to its end, and where that end is. Read at explicit
+        offsets (``pread``): the file's own offset is shared with descriptor 2, and every append
+        through it moves that offset to the end — a ``seek(0)`` then ``read()`` raced by another
+        thread's write read nothing, and that output was lost."""
+        fd = self._tmp.fileno()
+        if not hasattr(os, "pread"):  # not POSIX: no O_APPEND either (see _append_only)
+            self._tmp.seek(start)
+            data = self._tmp.read()
+            return data, start + len(data)
+        chunks, pos = [], start
+        while chunk := os.pread(fd, 1 << 16, pos):
+            chunks.append(chunk)
+            pos += len(chunk)
+        return b"".join(chunks), pos
 
     def _forward(self, data: bytes, fd: int) -> None:
         """Keep the library's lines of ``data`` in :attr:`messages`, write the others to ``fd``."""
