@@ -49,7 +49,9 @@ def test_centred_without_factor_and_cache_reuse():
     cache = {}
     a = centred_zoom_dft2(x, 9, 0.02, cache=cache)
     b = centred_zoom_dft2(x, 9, 0.02, cache=cache)
-    assert len(cache) == 1 and torch.equal(a, b)
+    # the [cos; sin] matrix, and the block plan (none: 31 rows are too few for blocks), built once
+    assert sorted(k[0] for k in cache) == ["centred", "decimated"] and torch.equal(a, b)
+    assert [v for k, v in cache.items() if k[0] == "decimated"] == [None]
     e = _direct_matrix(31, 9, 0.02)
     assert _rel(a.numpy(), e @ x.numpy() @ e.T) < 1e-12
 

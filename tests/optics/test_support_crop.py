@@ -82,7 +82,10 @@ def test_module_remembers_the_support_of_a_held_aperture_until_it_changes():
     ref = optics.psf(m.aperture, GRID, wavelength=500e-9, crop=False, **KW)
     assert torch.allclose(wider, ref, rtol=1e-10, atol=1e-12 * float(ref.max()))
     assert float(wider.max()) > 2 * float(first.max())
-    assert len(m.propagation.dft_cache) == 2  # one DFT matrix per support size, reused after
+    def matrices(c):
+        return [k for k in c if k[0] == "centred"]
+
+    assert len(matrices(m.propagation.dft_cache)) == 2  # one DFT matrix per support size, reused after
     assert torch.equal(m(), wider)
     import copy
     import pickle
@@ -90,4 +93,4 @@ def test_module_remembers_the_support_of_a_held_aperture_until_it_changes():
     clone = pickle.loads(pickle.dumps(m))
     assert torch.allclose(clone(), wider)
     assert copy.deepcopy(m)().shape == wider.shape
-    assert len(clone.propagation.dft_cache) <= 1 and len(copy.deepcopy(m).propagation.crop_cache) == 0  # caches are not copied
+    assert len(matrices(clone.propagation.dft_cache)) <= 1 and len(copy.deepcopy(m).propagation.crop_cache) == 0  # caches are not copied

@@ -20,6 +20,7 @@ import math
 
 import torch
 
+from .decimated_dft import decimated_product_rows, decimated_rows, decimation_plan
 from .phase import complex_dtype, real_dtype, turns
 
 __all__ = ["centred_zoom_dft2", "centred_dft_matrix"]
@@ -62,6 +63,41 @@ def _along_y(x: torch.Tensor, factor: torch.Tensor | None, cs: torch.Tensor, cdt
     return y.real, y.imag
 
 
+def _factor_planes(factor: torch.Tensor, cache: dict | None) -> torch.Tensor:
+    """The factor's real and imaginary parts as contiguous planes ``(2, ..., N, N)`` (a real product with
+    contiguous planes vectorises; with the strided ``.real`` view it runs ~2.5× slower), kept in ``cache``
+    while the factor is the same, unmodified tensor (the slot holds it, so its memory cannot be reused)."""
+    if cache is None or factor.requires_grad:
+        return torch.view_as_real(factor).movedim(-1, 0).contiguous()
+    key = ("planes", factor.dtype, factor.device)
+    hit = cache.get(key)
+    if (hit is not None and hit[0].data_ptr() == factor.data_ptr() and hit[0].shape == factor.shape
+            and hit[0].stride() == factor.stride() and hit[1] == factor._version):
+        return hit[2]
+    planes = torch.view_as_real(factor).movedim(-1, 0).contiguous()
+    cache[key] = (factor, factor._version, planes)
+    return planes
+
+
+def _decimated_along_y(x: torch.Tensor, factor: torch.Tensor | None, plan, cs: torch.Tensor, cdt, cache):
+    """:func:`_along_y` through a :class:`~torchglare.optics.decimated_dft.DecimationPlan`: a real ``x``
+    times the factor's planes by blocks of rows (product and block sums in one cache-sized pass); a
+    complex product through its interleaved real view (no copy)."""
+    rdt = real_dtype(cdt)
+    if not x.is_complex() and factor is not None:
+        planes = _factor_planes(factor.to(cdt), cache)
+        y = decimated_product_rows(x.to(rdt), planes[0], planes[1], plan, cs)
+        return y[..., 0, :, :], y[..., 1, :, :]
+    if not x.is_complex():
+        return decimated_rows(x.to(rdt), plan, cs), None
+    z = x.to(cdt) if factor is None else x.to(cdt) * factor.to(cdt)
+    n = z.shape[-1]
+    zr = torch.view_as_real(z)
+    y = decimated_rows(zr.reshape(*zr.shape[:-3], n, 2 * n), plan, cs)
+    y = y.reshape(*y.shape[:-1], n, 2)
+    return y[..., 0], y[..., 1]
+
+
 def _unfold(u: torch.Tensor, m: int) -> torch.Tensor:
     """Rows ``[A; B]`` (``2·(m//2 + 1)`` of them, dim −2) → the ``m`` rows ``q``: ``A_t − jB_t`` at
     ``q = m//2 + t``, ``A_t + jB_t`` at ``q = m//2 − t``."""
@@ -73,14 +109,17 @@ def _unfold(u: torch.Tensor, m: int) -> torch.Tensor:
 
 
 def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | None = None,
-                      cache: dict | None = None) -> torch.Tensor:
+                      cache: dict | None = None, decimate="auto") -> torch.Tensor:
     """``X[qy, qx] = Σ x[py, px]·factor[py, px]·e^{−2πj(ν_qy·py + ν_qx·px)}``, ``ν_q = (q − m//2)·step``.
 
     The separable matrix zoom DFT of :func:`~torchglare.optics.czt.zoom_dft2` for a window centred on
     the axis (``start = −(m//2)·step``), with half its multiply-adds (module docstring). ``factor``: an
     optional complex factor multiplied into ``x`` first (the pupil factor; broadcasting against ``x``);
     ``cache``: a dict in which the ``[cos; sin]`` matrix is kept (keyed by N, m, dtype, device and the
-    shape of ``step``).
+    shape of ``step``). ``decimate``: the first axis by blocks of rows and a rank-P factorisation
+    (:mod:`~torchglare.optics.decimated_dft`, every kernel entry within the working precision's ε):
+    ``"auto"`` when cheaper than the dense matrix, ``"force"`` whenever a rank below the block size
+    exists, ``False`` the exact dense matrix.
 
     Shape:
         ``x``: ``(..., N, N)`` real or complex; ``step``: broadcasting against the batch shape. Output
@@ -95,7 +134,18 @@ def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | N
         cs = centred_dft_matrix(n, m, step_t, cdt, x.device)
         if cache is not None:
             cache[key] = cs
-    ry, iy = _along_y(x, factor, cs, cdt)  # [A; B] along y: (..., 2T_y, N_x)
+    plan = None
+    if decimate:
+        pkey = ("decimated", decimate, n, m, cdt, x.device, step_t.shape)
+        plan = False if cache is None else cache.get(pkey, False)
+        if plan is False:
+            plan = decimation_plan(n, m, step_t, real_dtype(cdt), x.device, force=decimate == "force")
+            if cache is not None:
+                cache[pkey] = plan
+    if plan is None:
+        ry, iy = _along_y(x, factor, cs, cdt)  # [A; B] along y: (..., 2T_y, N_x)
+    else:
+        ry, iy = _decimated_along_y(x, factor, plan, cs, cdt, cache)
     cs_t = cs.transpose(-1, -2)
     wr = ry @ cs_t  # then along x on those 2T rows (small)
     wi = torch.zeros_like(wr) if iy is None else iy @ cs_t

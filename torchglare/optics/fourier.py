@@ -57,13 +57,15 @@ def fourier_window(
     """
     scale = torch.as_tensor(scale, dtype=torch.float64, device=g.device)
     if transform == "czt" and offset == 0.0 and _matrix_path(g, out.size, algorithm):
-        return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache)
+        return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache,
+                                 decimate=_DECIMATE[algorithm])
     if factor is not None:
         g = apply(g, factor)
     if transform == "czt":
         step = out.spacing * grid.spacing / scale
         start = (offset - out.centre * out.spacing) * grid.spacing / scale
-        return zoom_dft2(g, out.size, step, start, algorithm=algorithm, cache=cache)
+        return zoom_dft2(g, out.size, step, start, algorithm="matmul" if algorithm == "decimated" else algorithm,
+                         cache=cache)
     if transform != "fft":
         raise ParameterError(f"transform must be one of {TRANSFORMS}, got {transform!r}")
     n = grid.size
@@ -85,9 +87,14 @@ def fourier_window(
     return resample_field(spectrum, src_spacing.reshape(-1), out, offset=offset)
 
 
+# algorithm → centred_zoom_dft2's decimate: "matmul" is the exact dense matrix
+_DECIMATE = {"auto": "auto", "decimated": "force", "matmul": False}
+
+
 def _matrix_path(g: torch.Tensor, m: int, algorithm: str) -> bool:
     n = g.shape[-1]
-    return g.shape[-2] == n and (algorithm == "matmul" or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul"))
+    return g.shape[-2] == n and (algorithm in ("matmul", "decimated")
+                                 or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul"))
 
 
 def output_phase(out: Grid, wavelength_medium: torch.Tensor, distance: float, offset: float, dtype) -> torch.Tensor:

@@ -1,0 +1,170 @@
+"""The first axis of the centred zoom DFT on blocks of D rows, through a rank-P factorisation of each block.
+
+The window's frequencies are tiny against the pupil grid's band (|ν| ≤ (m//2)·step, a few 10⁻³ cycles
+per sample for the eye), so inside a block of ``D`` consecutive rows the exponentials vary little. With
+row ``p = P_k + u`` (``P_k`` the centre of block ``k``, ``u = r − (D − 1)/2``):
+
+    cos 2πν p = cos 2πν P_k · cos 2πν u − sin 2πν P_k · sin 2πν u     (sin alike)
+
+and the ``(2T × D)`` matrix ``[cos 2πν_t u; sin 2πν_t u]`` (all windows' ``ν_t`` stacked) has a tiny
+numerical rank: its SVD gives ``[cos; sin] ≈ A·V`` with ``V`` real ``(P × D)``. So
+
+    Σ_p x_p [cos; sin](2πν_t p) ≈ Σ_{k,d} W[t, (k, d)] Z[(k, d)],   Z[k, d] = Σ_r V[d, r] x[kD + r]
+
+(``W`` built in float64 from the exact block-centre phases and ``A``): ``P·N`` multiply-adds for ``Z``
+and ``2T·P·N/D`` for ``W·Z`` instead of ``2T·N`` per column. Every kernel entry is off by at most
+``√2·σ_{P+1}`` (the spectral norm bounds every entry), so each output differs from the exact sum by at
+most ``√2·σ_{P+1}·Σ|x_p|``; ``P`` is the smallest rank with ``σ_{P+1} ≤`` the tolerance (by default the
+working precision's ε). The last ``N mod D`` rows are summed exactly with the dense matrix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from .phase import turns
+
+__all__ = ["DecimationPlan", "decimation_plan", "decimated_rows", "decimated_product_rows"]
+
+_TWO_PI = 2.0 * math.pi
+_BLOCKS = (8, 16, 32, 64, 128, 256)
+# the block products V·x are D-by-small GEMMs (poor BLAS efficiency): their multiply-adds count double
+_STAGE0_WEIGHT = 2.0
+
+
+@dataclass(frozen=True)
+class DecimationPlan:
+    """``D`` rows per block, rank ``P``, ``basis`` V ``(P, D)`` and ``weights`` W ``(*S, 2T, (N//D)·P)``
+    (real, the working dtype), ``error_bound``: √2·σ_{P+1}, the largest error of a kernel entry."""
+
+    block: int
+    rank: int
+    basis: torch.Tensor
+    weights: torch.Tensor
+    error_bound: float
+
+
+def _singular_values(nu: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(S, Vh)`` of the stacked ``[cos 2πν u; sin 2πν u]`` (ν: all frequencies, float64, host)."""
+    u = torch.arange(d, dtype=torch.float64) - (d - 1) / 2
+    th = _TWO_PI * nu[:, None] * u[None, :]
+    c = torch.cat([torch.cos(th), torch.sin(th)])
+    _, s, vh = torch.linalg.svd(c, full_matrices=False)
+    return s, vh
+
+
+def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, device=None,
+                    tolerance: float | None = None, force: bool = False) -> DecimationPlan | None:
+    """The cheapest block size for an ``n``-row centred zoom DFT onto ``m`` samples at ``step`` (cycles
+    per sample, float64, any shape ``S``), or ``None`` when no block size beats the dense matrix
+    (``force``: the cheapest one even then, ``None`` only when every rank reaches its block size).
+
+    ``tolerance``: the largest σ_{P+1} allowed (default ``torch.finfo(dtype).eps``).
+
+    Shape:
+        ``basis`` ``(P, D)``, ``weights`` ``(*S, 2·(m//2 + 1), (n//D)·P)``.
+    """
+    tol = torch.finfo(dtype).eps if tolerance is None else float(tolerance)
+    t_count = m // 2 + 1
+    sp = step.detach().to(device="cpu", dtype=torch.float64)
+    nu = (sp.reshape(-1)[:, None] * torch.arange(t_count, dtype=torch.float64)[None, :]).reshape(-1)
+    nu = torch.unique(nu.abs())
+    dense = 2 * t_count * n
+    best = None
+    for d in _BLOCKS:
+        if 4 * d > n:
+            break
+        s, vh = _singular_values(nu, d)
+        p = int((s > tol).sum())
+        if p >= d:
+            continue
+        cost = _STAGE0_WEIGHT * p * (n // d) * d + 2 * t_count * p * (n // d) + 2 * t_count * (n % d)
+        if best is None or cost < best[0]:
+            best = (cost, d, p, s, vh)
+    if best is None or (best[0] >= dense and not force):
+        return None
+    _, d, p, s, vh = best
+    basis = vh[:p]  # (P, D)
+    u = torch.arange(d, dtype=torch.float64) - (d - 1) / 2
+    t = torch.arange(t_count, dtype=torch.float64)
+    spd = step.detach().to(dtype=torch.float64)
+    nu_t = (spd[..., None] * t.to(spd.device))[..., :, None]  # (*S, T, 1)
+    th = _TWO_PI * nu_t * u.to(spd.device)
+    a = torch.cat([torch.cos(th), torch.sin(th)], dim=-2) @ basis.to(spd.device).T  # (*S, 2T, P)
+    ac, as_ = a[..., :t_count, :, None], a[..., t_count:, :, None]  # (*S, T, P, 1)
+    # block centres P_k = kD + (D − 1)/2 − n//2, phases ν_t·P_k = (ν_t/2)·(2P_k) with 2P_k an integer
+    nb = n // d
+    twice = 2 * torch.arange(nb, device=spd.device) * d + (d - 1) - 2 * (n // 2)
+    phase = turns(spd[..., None, None] * t.to(spd.device)[:, None] / 2, twice[None, :]) * _TWO_PI  # (*S, T, nb)
+    ca, sa = torch.cos(phase)[..., None, :], torch.sin(phase)[..., None, :]  # (*S, T, 1, nb)
+    w_cos = ca * ac - sa * as_  # (*S, T, P, nb)
+    w_sin = sa * ac + ca * as_
+    w = torch.cat([w_cos, w_sin], dim=-3).transpose(-1, -2)  # (*S, 2T, nb, P): index (k, d) → k·P + d
+    w = w.reshape(*w.shape[:-2], nb * p)
+    err = math.sqrt(2.0) * (float(s[p]) if p < len(s) else 0.0)
+    return DecimationPlan(d, p, basis.to(device=device, dtype=dtype), w.to(device=device, dtype=dtype), err)
+
+
+def decimated_rows(x: torch.Tensor, plan: DecimationPlan, dense: torch.Tensor) -> torch.Tensor:
+    """``dense @ x`` over dim −2 (``dense`` the ``(*S, 2T, N)`` matrix ``[cos; sin]``) through ``plan``:
+    the first ``(N//D)·D`` rows by blocks, the rest exactly.
+
+    Shape:
+        ``x``: ``(..., N, C)`` real; output ``(..., 2T, C)``.
+    """
+    n, d = x.shape[-2], plan.block
+    nb = n // d
+    main = x[..., : nb * d, :].reshape(*x.shape[:-2], nb, d, x.shape[-1])
+    z = plan.basis @ main  # (..., nb, P, C)
+    y = plan.weights @ z.reshape(*x.shape[:-2], nb * plan.rank, x.shape[-1])
+    if nb * d < n:
+        y = y + dense[..., nb * d :] @ x[..., nb * d :, :]
+    return y
+
+
+_CHUNK_BYTES = 2**20
+
+
+def decimated_product_rows(x: torch.Tensor, re: torch.Tensor, im: torch.Tensor, plan: DecimationPlan,
+                           dense: torch.Tensor) -> torch.Tensor:
+    """:func:`decimated_rows` of the planes ``x·re`` and ``x·im`` (a real field times a complex factor),
+    formed a chunk of blocks at a time: each chunk's product is summed over its blocks while it is in
+    cache, so the field and the factor are read once and no full-size product is written.
+
+    Shape:
+        ``x``, ``re``, ``im``: broadcasting to ``(*L, N, N)``; output ``(*L', 2, 2T, N)``, the planes
+        (real, imaginary) at dim −3 and ``L'`` the batch ``L`` broadcast with the plan's frequencies.
+    """
+    shape = torch.broadcast_shapes(x.shape, re.shape)
+    re, im = re.expand(shape), im.expand(shape)  # a constant factor (Fresnel's, when the lens cancels it) too
+    lead, n, c = shape[:-2], shape[-2], shape[-1]
+    d = plan.block
+    nb = n // d
+    batch = math.prod(lead) if lead else 1
+    step = max(1, _CHUNK_BYTES // max(1, 2 * batch * d * c * x.element_size()))  # blocks per chunk
+    record = torch.is_grad_enabled() and (x.requires_grad or re.requires_grad or im.requires_grad)
+    buf = None if record else torch.empty((*lead, 2, min(step, nb) * d, c), dtype=x.dtype, device=x.device)
+    parts = []
+    for k0 in range(0, nb, step):
+        k1 = min(nb, k0 + step)
+        rows = slice(k0 * d, k1 * d)
+        xs, rs, js = x[..., rows, :], re[..., rows, :], im[..., rows, :]
+        if record:
+            prod = torch.stack([(xs * rs).expand(*lead, -1, c), (xs * js).expand(*lead, -1, c)], dim=-3)
+        else:
+            prod = buf[..., : (k1 - k0) * d, :]
+            torch.mul(xs, rs, out=prod[..., 0, :, :])
+            torch.mul(xs, js, out=prod[..., 1, :, :])
+        parts.append(plan.basis @ prod.reshape(*lead, 2, k1 - k0, d, c))  # (*L, 2, blocks, P, C)
+    z = torch.cat(parts, dim=-3) if len(parts) > 1 else parts[0]
+    y = plan.weights[..., None, :, :] @ z.reshape(*lead, 2, nb * plan.rank, c)
+    if nb * d < n:
+        rest = slice(nb * d, n)
+        xs = x[..., rest, :]
+        tail = torch.stack([(xs * re[..., rest, :]).expand(*lead, -1, c), (xs * im[..., rest, :]).expand(*lead, -1, c)],
+                           dim=-3)
+        y = y + dense[..., None, :, rest] @ tail
+    return y
