@@ -6,7 +6,8 @@ after one warm-up call (median and min of ``--repeats`` calls):
 
 * ``psf cold``: ``optics.psf(..., factor_cache=False)``: the pupil factor built on every call;
 * ``psf warm``: ``optics.psf`` with its :class:`~torchglare.optics.PupilFactorCache` filled (the
-  default behaviour from the second call on);
+  default behaviour from the second call on; the first axis by blocks of rows, ``optics/decimated_dft.py``);
+* ``psf warm, dense matrix``: the same with ``algorithm="matmul"`` (the exact dense ``[cos; sin]`` matrix);
 * ``PSF module``: :class:`~torchglare.optics.PSF`, factor built in ``__init__``;
 * ``fft2 N²``: one complex64 ``torch.fft.fft2`` of N × N (the unit);
 * Diffractio 1.0.0 ``Scalar_field_XY.CZT`` (complex128 only, numpy single-threaded, its output grid
@@ -17,7 +18,7 @@ after one warm-up call (median and min of ``--repeats`` calls):
 torchglare runs in complex64 at ``--threads`` torch threads (default 2). Every row's error is
 max |I − I_ref| / max I_ref against Eq. 1 by direct quadrature on the window
 (``benchmarks/reference_cache.clear_pupil_reference``, float64, independent of torchglare); the
-torchglare rows also carry their distance from the same call in complex128. The torchglare rows
+torchglare rows also carry their distance from the same call in complex128 with the dense matrix. The torchglare rows
 are timed before and after the peers; the table keeps the faster pass (both are in the CSV). Ratios:
 peer median / torchglare median, same run.
 
@@ -71,13 +72,15 @@ def _max_err(i: np.ndarray, ref: np.ndarray) -> float:
 
 def _torch_rows(grid, out, ap32, ap64, ref, repeats, tag) -> list[dict]:
     kw = dict(wavelength=WAVELENGTH, refractive_index=N_EYE, focal_length=F)
-    exact = optics.psf(ap64, grid, out, factor_cache=False, **kw).numpy()
-    cache = optics.PupilFactorCache()
+    exact = optics.psf(ap64, grid, out, factor_cache=False, algorithm="matmul", **kw).numpy()
+    cache, dense_cache = optics.PupilFactorCache(), optics.PupilFactorCache()
     module = optics.PSF(grid, out, dtype=torch.complex64, factor_cache=False, **kw)
     x = torch.randn(grid.size, grid.size, dtype=torch.complex64)
     cases = [
         ("psf cold (factor_cache=False)", lambda: optics.psf(ap32, grid, out, factor_cache=False, **kw)),
         ("psf warm (factor cache filled)", lambda: optics.psf(ap32, grid, out, factor_cache=cache, **kw)),
+        ("psf warm, dense matrix (algorithm='matmul')",
+         lambda: optics.psf(ap32, grid, out, factor_cache=dense_cache, algorithm="matmul", **kw)),
         ("PSF module", lambda: module(ap32)),
         ("fft2 N² (unit)", lambda: torch.fft.fft2(x)),
     ]

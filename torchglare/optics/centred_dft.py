@@ -109,7 +109,7 @@ def _unfold(u: torch.Tensor, m: int) -> torch.Tensor:
 
 
 def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | None = None,
-                      cache: dict | None = None, decimate="auto") -> torch.Tensor:
+                      cache: dict | None = None, decimate="auto", host_step=None) -> torch.Tensor:
     """``X[qy, qx] = Σ x[py, px]·factor[py, px]·e^{−2πj(ν_qy·py + ν_qx·px)}``, ``ν_q = (q − m//2)·step``.
 
     The separable matrix zoom DFT of :func:`~torchglare.optics.czt.zoom_dft2` for a window centred on
@@ -118,8 +118,10 @@ def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | N
     ``cache``: a dict in which the ``[cos; sin]`` matrix is kept (keyed by N, m, dtype, device and the
     shape of ``step``). ``decimate``: the first axis by blocks of rows and a rank-P factorisation
     (:mod:`~torchglare.optics.decimated_dft`, every kernel entry within the working precision's ε):
-    ``"auto"`` when cheaper than the dense matrix, ``"force"`` whenever a rank below the block size
-    exists, ``False`` the exact dense matrix.
+    ``"auto"`` when cheaper than the dense matrix and ``step`` is on the CPU (the plan is formed from
+    host values: on a GPU that would be a host synchronisation), ``"force"`` whenever a rank below the
+    block size exists, ``False`` the exact dense matrix. ``host_step``: ``step``'s values on the host
+    (numpy), when the caller knows them: the plan is then formed without reading ``step`` back.
 
     Shape:
         ``x``: ``(..., N, N)`` real or complex; ``step``: broadcasting against the batch shape. Output
@@ -135,11 +137,13 @@ def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | N
         if cache is not None:
             cache[key] = cs
     plan = None
-    if decimate:
+    # the plan reads the frequencies on the host: off the CPU, only when forced (it would synchronise)
+    if decimate == "force" or (decimate and (host_step is not None or step_t.device.type == "cpu")):
         pkey = ("decimated", decimate, n, m, cdt, x.device, step_t.shape)
         plan = False if cache is None else cache.get(pkey, False)
         if plan is False:
-            plan = decimation_plan(n, m, step_t, real_dtype(cdt), x.device, force=decimate == "force")
+            plan = decimation_plan(n, m, step_t, real_dtype(cdt), x.device, force=decimate == "force",
+                                   host_step=host_step)
             if cache is not None:
                 cache[pkey] = plan
     if plan is None:

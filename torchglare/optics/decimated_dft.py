@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from .phase import turns
@@ -47,38 +48,39 @@ class DecimationPlan:
     error_bound: float
 
 
-def _singular_values(nu: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(S, Vh)`` of the stacked ``[cos 2πν u; sin 2πν u]`` (ν: all frequencies, float64, host)."""
-    u = torch.arange(d, dtype=torch.float64) - (d - 1) / 2
+def _singular_values(nu: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(S, Vh)`` of the stacked ``[cos 2πν u; sin 2πν u]`` (ν: all frequencies, float64, on the host)."""
+    u = np.arange(d, dtype=np.float64) - (d - 1) / 2
     th = _TWO_PI * nu[:, None] * u[None, :]
-    c = torch.cat([torch.cos(th), torch.sin(th)])
-    _, s, vh = torch.linalg.svd(c, full_matrices=False)
+    _, s, vh = np.linalg.svd(np.concatenate([np.cos(th), np.sin(th)]), full_matrices=False)
     return s, vh
 
 
 def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, device=None,
-                    tolerance: float | None = None, force: bool = False) -> DecimationPlan | None:
+                    tolerance: float | None = None, force: bool = False, host_step=None) -> DecimationPlan | None:
     """The cheapest block size for an ``n``-row centred zoom DFT onto ``m`` samples at ``step`` (cycles
     per sample, float64, any shape ``S``), or ``None`` when no block size beats the dense matrix
     (``force``: the cheapest one even then, ``None`` only when every rank reaches its block size).
 
-    ``tolerance``: the largest σ_{P+1} allowed (default ``torch.finfo(dtype).eps``).
+    ``tolerance``: the largest σ_{P+1} allowed (default ``torch.finfo(dtype).eps``). ``host_step``: the
+    same frequencies as host values (numpy), from which the basis and the rank are chosen; by default
+    ``step`` is read back (a host synchronisation when it lives on a GPU). The weights are formed from
+    ``step`` on its device.
 
     Shape:
         ``basis`` ``(P, D)``, ``weights`` ``(*S, 2·(m//2 + 1), (n//D)·P)``.
     """
     tol = torch.finfo(dtype).eps if tolerance is None else float(tolerance)
     t_count = m // 2 + 1
-    sp = step.detach().to(device="cpu", dtype=torch.float64)
-    nu = (sp.reshape(-1)[:, None] * torch.arange(t_count, dtype=torch.float64)[None, :]).reshape(-1)
-    nu = torch.unique(nu.abs())
+    sp = np.asarray(step.detach().cpu().numpy() if host_step is None else host_step, dtype=np.float64)
+    nu = np.unique(np.abs(sp.reshape(-1)[:, None] * np.arange(t_count, dtype=np.float64)[None, :]))
     dense = 2 * t_count * n
     best = None
     for d in _BLOCKS:
         if 4 * d > n:
             break
         s, vh = _singular_values(nu, d)
-        p = int((s > tol).sum())
+        p = int(np.count_nonzero(s > tol))
         if p >= d:
             continue
         cost = _STAGE0_WEIGHT * p * (n // d) * d + 2 * t_count * p * (n // d) + 2 * t_count * (n % d)
@@ -87,18 +89,18 @@ def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, devi
     if best is None or (best[0] >= dense and not force):
         return None
     _, d, p, s, vh = best
-    basis = vh[:p]  # (P, D)
-    u = torch.arange(d, dtype=torch.float64) - (d - 1) / 2
-    t = torch.arange(t_count, dtype=torch.float64)
     spd = step.detach().to(dtype=torch.float64)
-    nu_t = (spd[..., None] * t.to(spd.device))[..., :, None]  # (*S, T, 1)
-    th = _TWO_PI * nu_t * u.to(spd.device)
-    a = torch.cat([torch.cos(th), torch.sin(th)], dim=-2) @ basis.to(spd.device).T  # (*S, 2T, P)
+    dev = spd.device
+    basis = torch.as_tensor(vh[:p], device=dev)  # (P, D)
+    u = torch.arange(d, dtype=torch.float64, device=dev) - (d - 1) / 2
+    t = torch.arange(t_count, dtype=torch.float64, device=dev)
+    th = _TWO_PI * (spd[..., None] * t)[..., :, None] * u  # (*S, T, D)
+    a = torch.cat([torch.cos(th), torch.sin(th)], dim=-2) @ basis.T  # (*S, 2T, P)
     ac, as_ = a[..., :t_count, :, None], a[..., t_count:, :, None]  # (*S, T, P, 1)
     # block centres P_k = kD + (D − 1)/2 − n//2, phases ν_t·P_k = (ν_t/2)·(2P_k) with 2P_k an integer
     nb = n // d
-    twice = 2 * torch.arange(nb, device=spd.device) * d + (d - 1) - 2 * (n // 2)
-    phase = turns(spd[..., None, None] * t.to(spd.device)[:, None] / 2, twice[None, :]) * _TWO_PI  # (*S, T, nb)
+    twice = 2 * torch.arange(nb, device=dev) * d + (d - 1) - 2 * (n // 2)
+    phase = turns(spd[..., None, None] * t[:, None] / 2, twice[None, :]) * _TWO_PI  # (*S, T, nb)
     ca, sa = torch.cos(phase)[..., None, :], torch.sin(phase)[..., None, :]  # (*S, T, 1, nb)
     w_cos = ca * ac - sa * as_  # (*S, T, P, nb)
     w_sin = sa * ac + ca * as_

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..errors import ParameterError
@@ -28,6 +29,7 @@ def fourier_window(
     fft_size: int | None = None,
     cache: dict | None = None,
     factor: torch.Tensor | None = None,
+    host_scale=None,
 ) -> torch.Tensor:
     """``G(x, y) = Σ_n g[n] exp(-2πj (x·x_n + y·y_n) / scale)`` at the samples of ``out``.
 
@@ -51,14 +53,17 @@ def fourier_window(
             algorithm, the window is centred on the axis and
             :func:`~torchglare.optics.centred_dft.centred_zoom_dft2` evaluates it (real GEMMs, half
             the multiply-adds, a real ``g`` never cast to complex).
+        host_scale: ``scale``'s values on the host (numpy), when the caller knows them: the centred
+            DFT's block plan is then formed without reading ``scale`` back (no host synchronisation).
 
     Shape:
         Output ``(..., M, M)`` with the batch shape of ``g`` and ``scale`` broadcast.
     """
     scale = torch.as_tensor(scale, dtype=torch.float64, device=g.device)
     if transform == "czt" and offset == 0.0 and _matrix_path(g, out.size, algorithm):
+        host_step = None if host_scale is None else out.spacing * grid.spacing / np.asarray(host_scale, dtype=np.float64)
         return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache,
-                                 decimate=_DECIMATE[algorithm])
+                                 decimate=_DECIMATE[algorithm], host_step=host_step)
     if factor is not None:
         g = apply(g, factor)
     if transform == "czt":

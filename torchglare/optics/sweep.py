@@ -121,7 +121,7 @@ class PSFSweep:
                 g.mul_(self.field)
         # |U|² only: the output-plane phase e^{jkρ²/(2z)} of fourier_propagate has modulus 1 and is not formed
         u = fourier_window(g, self.grid, self.fine, (lam_m * self.f)[..., 0, 0], transform="czt", offset=self.offset,
-                           algorithm="auto", fft_size=None)
+                           algorithm="auto", fft_size=None, host_scale=self.wavelengths[start:stop] / self.n * self.f)
         irradiance = u.real.square().add_(u.imag.square())
         if self.method == "fresnel":  # Fresnel's amplitude 1/(jλz)
             irradiance.mul_((lam_m * self.f).square().reciprocal().to(irradiance.dtype))
