@@ -12,7 +12,7 @@ from torchglare.optics.centred_dft import centred_dft_matrix, centred_zoom_dft2
 from torchglare.optics.decimated_dft import decimated_product_rows, decimated_rows, decimation_plan
 
 
-@pytest.mark.parametrize("n,m,steps", [(256, 33, 0.0021), (300, 32, 0.0017), (257, 65, (0.0002, 0.0003, 0.00045))])
+@pytest.mark.parametrize("n,m,steps", [(256, 33, 0.0021), (300, 32, 0.0017), (257, 65, (0.0001, 0.00015, 0.0002))])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_kernel_entries_within_bound(n, m, steps, dtype):
     """The plan applied to the identity is the approximated kernel: every entry within the plan's bound
