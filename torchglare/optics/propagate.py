@@ -195,7 +195,9 @@ def propagate(
         refractive_index: of the eye's medium; k = 2π·n/λ.
         focal_length: when given, a lens of this focal length (``lens="thin"``, Eq. 10b, or
             ``"spherical"``) is applied to ``field``, its phase combined in float64 with the method's.
-        algorithm: zoom-DFT evaluation, ``"auto"``, ``"bluestein"`` or ``"matmul"`` (``czt`` only).
+        algorithm: zoom-DFT evaluation, ``"auto"``, ``"bluestein"``, ``"matmul"`` (the exact dense matrix)
+            or ``"decimated"`` (its first axis by blocks of rows, within ε; ``"auto"`` picks it where cheaper)
+            (``czt`` only).
         fft_size: zero-padded FFT length (``fft`` only; default the pupil size N).
         check_sampling: ``"warn"``, ``"raise"`` (:class:`~torchglare.errors.UndersampledError`) or
             ``"ignore"`` when the grid is too coarse (see :func:`~torchglare.optics.check_sampling`):
