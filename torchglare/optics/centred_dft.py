@@ -86,7 +86,7 @@ def _decimated_along_y(x: torch.Tensor, factor: torch.Tensor | None, plan, cs: t
     rdt = real_dtype(cdt)
     if not x.is_complex() and factor is not None:
         planes = _factor_planes(factor.to(cdt), cache)
-        y = decimated_product_rows(x.to(rdt), planes[0], planes[1], plan, cs)
+        y = decimated_product_rows(x.to(rdt), planes[0], planes[1], plan, cs, cache)
         return y[..., 0, :, :], y[..., 1, :, :]
     if not x.is_complex():
         return decimated_rows(x.to(rdt), plan, cs), None

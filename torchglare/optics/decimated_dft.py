@@ -21,6 +21,7 @@ working precision's ε). The last ``N mod D`` rows are summed exactly with the d
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,14 +128,17 @@ def decimated_rows(x: torch.Tensor, plan: DecimationPlan, dense: torch.Tensor) -
     return y
 
 
-_CHUNK_BYTES = 2**20
+_CHUNK_BYTES = 2**26  # the product of one chunk of rows, in a buffer kept from call to call
 
 
 def decimated_product_rows(x: torch.Tensor, re: torch.Tensor, im: torch.Tensor, plan: DecimationPlan,
-                           dense: torch.Tensor) -> torch.Tensor:
+                           dense: torch.Tensor, work: dict | None = None) -> torch.Tensor:
     """:func:`decimated_rows` of the planes ``x·re`` and ``x·im`` (a real field times a complex factor),
-    formed a chunk of blocks at a time: each chunk's product is summed over its blocks while it is in
-    cache, so the field and the factor are read once and no full-size product is written.
+    formed a chunk of rows at a time (up to 64 MB: one chunk for a 2048² plane) into a buffer kept in
+    ``work``, then summed over its blocks. Few large operations: on a shared CPU with two threads each
+    parallel region waits for the slower thread, so cache-sized chunks (many small regions) lost 2–3×
+    under load, while at one thread they won only ~5 % (interleaved A/B, load 7); a reused buffer
+    faults no fresh pages in.
 
     Shape:
         ``x``, ``re``, ``im``: broadcasting to ``(*L, N, N)``; output ``(*L', 2, 2T, N)``, the planes
@@ -148,7 +152,15 @@ def decimated_product_rows(x: torch.Tensor, re: torch.Tensor, im: torch.Tensor, 
     batch = math.prod(lead) if lead else 1
     step = max(1, _CHUNK_BYTES // max(1, 2 * batch * d * c * x.element_size()))  # blocks per chunk
     record = torch.is_grad_enabled() and (x.requires_grad or re.requires_grad or im.requires_grad)
-    buf = None if record else torch.empty((*lead, 2, min(step, nb) * d, c), dtype=x.dtype, device=x.device)
+    buf = None
+    if not record:
+        size = (*lead, 2, min(step, nb) * d, c)
+        key = ("chunk", threading.get_ident(), size, x.dtype, x.device)
+        buf = None if work is None else work.get(key)
+        if buf is None:
+            buf = torch.empty(size, dtype=x.dtype, device=x.device)
+            if work is not None:
+                work[key] = buf
     parts = []
     for k0 in range(0, nb, step):
         k1 = min(nb, k0 + step)
