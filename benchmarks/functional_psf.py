@@ -14,10 +14,13 @@ Each row carries its error against a complex128 reference (the same call on a fl
 ``max |I − I_ref| / max I_ref``; the ``fft2`` row, that of the complex64 FFT against the complex128 one.
 
 Part 2. ``spectral_psf`` of ``Eye(a)`` (default particles) on N² with K wavelengths, no disk cache:
-wall, user and system CPU time of the call (``resource.getrusage``). The issue's goal: system time
-at most 20 % of user time.
+wall, user and system CPU time of the call (``resource.getrusage``), each case in a fresh process
+(``--spectral N K``, repeatable; default 2048 16). ``--malloc`` adds the same cases with glibc told to
+keep freed memory (``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_MMAP_THRESHOLD_`` = 1 GiB): if the system time
+drops there, it is pages returned to the OS and faulted in again. The issue's goal: system time at
+most 20 % of user time.
 
-    python -m benchmarks.functional_psf [--quick] [--threads T] [--out DIR]
+    python -m benchmarks.functional_psf [--quick] [--threads T] [--spectral N K]... [--malloc] [--out DIR]
 
 Writes ``functional_psf.{md,csv,png}`` to ``--out`` (default ``benchmarks/results``); each row has the
 1-minute load average at its start (the machine is shared).
@@ -63,14 +66,15 @@ def psf_rows(n: int, m: int, radius: float, repeats: int) -> list[dict]:
     ap32 = optics.circular_aperture(grid, radius, dtype=torch.float32)
     ap64 = ap32.double()
     kw = dict(wavelength=WAVELENGTH)
-    ref = optics.psf(ap64, grid, out, factor_cache=False, **kw)
-    cache = optics.PupilFactorCache()
+    ref = optics.psf(ap64, grid, out, factor_cache=False, algorithm="matmul", **kw)
+    cache, dense = optics.PupilFactorCache(), optics.PupilFactorCache()
     module = optics.PSF(grid, out, dtype=torch.complex64, **kw)
     x = torch.randn(n, n, dtype=torch.complex128)
     x64 = x.to(torch.complex64)
     cases = [
         ("psf, factor_cache=False", lambda: optics.psf(ap32, grid, out, factor_cache=False, **kw)),
         ("psf, cached", lambda: optics.psf(ap32, grid, out, factor_cache=cache, **kw)),
+        ("psf, cached, dense matrix", lambda: optics.psf(ap32, grid, out, factor_cache=dense, algorithm="matmul", **kw)),
         ("PSF module", lambda: module(ap32)),
         ("fft2 N²", lambda: torch.fft.fft2(x64)),
     ]
@@ -100,6 +104,26 @@ def spectral_row(n: int, k: int, radius: float) -> dict:
     user, system = r1.ru_utime - r0.ru_utime, r1.ru_stime - r0.ru_stime
     return dict(part="spectral", case=f"spectral_psf Eye({radius * 1e3:g} mm)", a_mm=radius * 1e3, N=n, M=out.size, K=k,
                 time_ms=wall * 1e3, user_s=user, system_s=system, system_over_user=system / max(user, 1e-9), load=load)
+
+
+_MALLOC_KEEP = {"MALLOC_TRIM_THRESHOLD_": str(2**30), "MALLOC_MMAP_THRESHOLD_": str(2**30)}
+
+
+def spectral_subprocess(n: int, k: int, threads: int, env_extra: dict | None = None) -> dict:
+    """:func:`spectral_row` in a fresh process (its own page-fault history), optionally with extra environment."""
+    import json
+    import subprocess
+    import sys
+
+    env = dict(os.environ, **(env_extra or {}))
+    code = ("import json, torch; from benchmarks.functional_psf import spectral_row; "
+            f"torch.set_num_threads({threads}); print(json.dumps(spectral_row({n}, {k}, 1.5e-3)))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    if env_extra:
+        row["case"] += " " + " ".join(f"{a}={b}" for a, b in env_extra.items())
+    return row
 
 
 def write(rows: list[dict], out: Path, threads: int) -> str:
@@ -170,12 +194,18 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="N = 256, one radius, a small spectral PSF (a smoke run)")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--spectral", type=int, nargs=2, action="append", metavar=("N", "K"),
+                   help="a spectral_psf case (repeatable; default 2048 16)")
+    p.add_argument("--malloc", action="store_true", help="each spectral case again with glibc keeping freed memory")
     p.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     n, radii, repeats = (256, (1e-3,), 2) if args.quick else (2048, (1e-3, 3e-3), 5)
     rows = [row for a in radii for row in psf_rows(n, 129, a, repeats)]
-    rows.append(spectral_row(128 if args.quick else 2048, 3 if args.quick else 16, 1.5e-3))
+    for sn, sk in args.spectral or ([(128, 3)] if args.quick else [(2048, 16)]):
+        rows.append(spectral_subprocess(sn, sk, args.threads))
+        if args.malloc:
+            rows.append(spectral_subprocess(sn, sk, args.threads, _MALLOC_KEEP))
     print(write(rows, Path(args.out), args.threads))
 
 

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_functional_psf_quick(tmp_path):
     out = tmp_path / "results"
     env = dict(os.environ, TORCHGLARE_CACHE=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.functional_psf", "--quick", "--out", str(out)], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.functional_psf", "--quick", "--malloc", "--out", str(out)], cwd=ROOT,
                           env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("functional_psf.md", "functional_psf.csv", "functional_psf.png"):
@@ -20,10 +20,13 @@ def test_functional_psf_quick(tmp_path):
     with open(out / "functional_psf.csv") as f:
         rows = list(csv.DictReader(f))
     psf = [r for r in rows if r["part"] == "psf"]
-    assert [r["case"] for r in psf] == ["psf, factor_cache=False", "psf, cached", "PSF module", "fft2 N²"]
+    assert [r["case"] for r in psf] == ["psf, factor_cache=False", "psf, cached", "psf, cached, dense matrix",
+                                        "PSF module", "fft2 N²"]
     for r in psf:  # every row has its error against complex128: small (complex64 rounding), not zero
         assert 0 < float(r["error"]) < 1e-4, r
     assert float(psf[-1]["x_fft2"]) == 1.0
     spectral = [r for r in rows if r["part"] == "spectral"]
-    assert len(spectral) == 1 and float(spectral[0]["user_s"]) > 0 and float(spectral[0]["system_s"]) >= 0
+    assert len(spectral) == 2 and "MALLOC_TRIM_THRESHOLD_" in spectral[1]["case"]  # --malloc: the second
+    for r in spectral:
+        assert float(r["user_s"]) > 0 and float(r["system_s"]) >= 0
     assert "| case | a (mm) |" in proc.stdout and "system / user" in proc.stdout
