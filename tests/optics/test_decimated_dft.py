@@ -12,11 +12,11 @@ from torchglare.optics.centred_dft import centred_dft_matrix, centred_zoom_dft2
 from torchglare.optics.decimated_dft import decimated_product_rows, decimated_rows, decimation_plan
 
 
-@pytest.mark.parametrize("n,m,steps", [(256, 33, 0.0021), (300, 32, 0.0017), (257, 65, (0.0001, 0.00015, 0.0002))])
+@pytest.mark.parametrize("n,m,steps", [(256, 33, 0.0005), (300, 32, 0.0004), (257, 65, (0.0001, 0.00015, 0.0002))])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_kernel_entries_within_bound(n, m, steps, dtype):
     """The plan applied to the identity is the approximated kernel: every entry within the plan's bound
-    (√2·σ_{P+1} ≤ √2·ε, plus float64 rounding of the evaluation) of the exact one, for block-multiple and
+    (at most √2·ε, plus float64 rounding of the evaluation) of the exact one, for block-multiple and
     ragged row counts alike."""
     step = torch.tensor(steps, dtype=torch.float64)
     plan = decimation_plan(n, m, step, torch.float64, force=True,

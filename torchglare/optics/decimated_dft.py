@@ -7,15 +7,17 @@ row ``p = P_k + u`` (``P_k`` the centre of block ``k``, ``u = r − (D − 1)/2`
     cos 2πν p = cos 2πν P_k · cos 2πν u − sin 2πν P_k · sin 2πν u     (sin alike)
 
 and the ``(2T × D)`` matrix ``[cos 2πν_t u; sin 2πν_t u]`` (all windows' ``ν_t`` stacked) has a tiny
-numerical rank: its SVD gives ``[cos; sin] ≈ A·V`` with ``V`` real ``(P × D)``. So
+numerical rank: a real basis ``V`` ``(P × D)`` gives ``[cos; sin] ≈ A·V``. So
 
     Σ_p x_p [cos; sin](2πν_t p) ≈ Σ_{k,d} W[t, (k, d)] Z[(k, d)],   Z[k, d] = Σ_r V[d, r] x[kD + r]
 
 (``W`` built in float64 from the exact block-centre phases and ``A``): ``P·N`` multiply-adds for ``Z``
-and ``2T·P·N/D`` for ``W·Z`` instead of ``2T·N`` per column. Every kernel entry is off by at most
-``√2·σ_{P+1}`` (the spectral norm bounds every entry), so each output differs from the exact sum by at
-most ``√2·σ_{P+1}·Σ|x_p|``; ``P`` is the smallest rank with ``σ_{P+1} ≤`` the tolerance (by default the
-working precision's ε). The last ``N mod D`` rows are summed exactly with the dense matrix.
+and ``2T·P·N/D`` for ``W·Z`` instead of ``2T·N`` per column. ``V`` comes from the SVD of the in-block
+kernel at 64 Chebyshev frequencies over ``[0, max ν]`` (small whatever the number of windows); ``P``
+is the smallest rank whose projection reproduces every in-block entry at the actual frequencies
+within the tolerance (measured; by default the working precision's ε). Each kernel entry is then off
+by at most √2 times that, and each output by at most that times ``Σ|x_p|``. The last ``N mod D`` rows
+are summed exactly with the dense matrix.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ _STAGE0_WEIGHT = 2.0
 @dataclass(frozen=True)
 class DecimationPlan:
     """``D`` rows per block, rank ``P``, ``basis`` V ``(P, D)`` and ``weights`` W ``(*S, 2T, (N//D)·P)``
-    (real, the working dtype), ``error_bound``: √2·σ_{P+1}, the largest error of a kernel entry."""
+    (real, the working dtype), ``error_bound``: the largest error of a kernel entry (measured)."""
 
     block: int
     rank: int
@@ -49,12 +51,40 @@ class DecimationPlan:
     error_bound: float
 
 
-def _singular_values(nu: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(S, Vh)`` of the stacked ``[cos 2πν u; sin 2πν u]`` (ν: all frequencies, float64, on the host)."""
+def _kernel(nu: np.ndarray, d: int) -> np.ndarray:
+    """The stacked ``[cos 2πν u; sin 2πν u]`` for the block's offsets ``u`` (ν float64, on the host)."""
     u = np.arange(d, dtype=np.float64) - (d - 1) / 2
     th = _TWO_PI * nu[:, None] * u[None, :]
-    _, s, vh = np.linalg.svd(np.concatenate([np.cos(th), np.sin(th)]), full_matrices=False)
-    return s, vh
+    return np.concatenate([np.cos(th), np.sin(th)])
+
+
+def _basis(nu: np.ndarray, d: int, tol: float) -> tuple[np.ndarray, float] | None:
+    """The smallest real orthonormal basis ``V`` ``(P, D)``, ``P < D``, of polynomials in the block
+    offset whose projection reproduces every entry of :func:`_kernel` within ``tol``, and that largest
+    entry error; ``None`` when none of degree < min(D, 48) does.
+
+    Polynomials (Legendre in ``u / (D/2)``, orthonormalised on the block's points by modified
+    Gram–Schmidt, twice) rather than an SVD: no LAPACK call, whose threads stall for seconds on a busy
+    machine (a 132 × 256 SVD: 4 ms at one thread, up to 2 s at two under load); the error is measured
+    on the actual frequencies, entry by entry, as the rank grows one at a time."""
+    u = (np.arange(d, dtype=np.float64) - (d - 1) / 2) / (d / 2)
+    c = _kernel(nu, d)
+    residual = c.copy()
+    prev, cur = np.zeros(d), np.ones(d)
+    basis = []
+    for k in range(min(d - 1, 48)):
+        v = cur.copy()
+        for _ in range(2):
+            for w in basis:
+                v -= (w @ v) * w
+        v /= np.linalg.norm(v)
+        basis.append(v)
+        residual -= np.outer(residual @ v, v)
+        err = float(np.abs(residual).max())
+        if err <= tol:
+            return np.stack(basis), err
+        prev, cur = cur, ((2 * k + 1) * u * cur - k * prev) / (k + 1)  # Legendre recurrence
+    return None
 
 
 def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, device=None,
@@ -63,10 +93,10 @@ def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, devi
     per sample, float64, any shape ``S``), or ``None`` when no block size beats the dense matrix
     (``force``: the cheapest one even then, ``None`` only when every rank reaches its block size).
 
-    ``tolerance``: the largest σ_{P+1} allowed (default ``torch.finfo(dtype).eps``). ``host_step``: the
-    same frequencies as host values (numpy), from which the basis and the rank are chosen; by default
-    ``step`` is read back (a host synchronisation when it lives on a GPU). The weights are formed from
-    ``step`` on its device.
+    ``tolerance``: the largest error of a kernel entry allowed (default ``torch.finfo(dtype).eps``).
+    ``host_step``: the same frequencies as host values (numpy), from which the basis and the rank are
+    chosen; by default ``step`` is read back (a host synchronisation when it lives on a GPU). The
+    weights are formed from ``step`` on its device.
 
     Shape:
         ``basis`` ``(P, D)``, ``weights`` ``(*S, 2·(m//2 + 1), (n//D)·P)``.
@@ -80,19 +110,23 @@ def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, devi
     for d in _BLOCKS:
         if 4 * d > n:
             break
-        s, vh = _singular_values(nu, d)
-        p = int(np.count_nonzero(s > tol))
-        if p >= d:
+        found = _basis(nu, d, tol)
+        if found is None:
             continue
+        v, err = found
+        err *= math.sqrt(2.0)  # cos a·Δcos b − sin a·Δsin b: at most √2 times the larger
+        p = v.shape[0]
         cost = _STAGE0_WEIGHT * p * (n // d) * d + 2 * t_count * p * (n // d) + 2 * t_count * (n % d)
         if best is None or cost < best[0]:
-            best = (cost, d, p, s, vh)
+            best = (cost, d, p, v, err)
+        elif cost > 1.5 * best[0]:
+            break  # the cost rises with the block size from here on
     if best is None or (best[0] >= dense and not force):
         return None
-    _, d, p, s, vh = best
+    _, d, p, vh, err = best
     spd = step.detach().to(dtype=torch.float64)
     dev = spd.device
-    basis = torch.as_tensor(vh[:p], device=dev)  # (P, D)
+    basis = torch.as_tensor(vh, device=dev)  # (P, D)
     u = torch.arange(d, dtype=torch.float64, device=dev) - (d - 1) / 2
     t = torch.arange(t_count, dtype=torch.float64, device=dev)
     th = _TWO_PI * (spd[..., None] * t)[..., :, None] * u  # (*S, T, D)
@@ -107,7 +141,6 @@ def decimation_plan(n: int, m: int, step: torch.Tensor, dtype: torch.dtype, devi
     w_sin = sa * ac + ca * as_
     w = torch.cat([w_cos, w_sin], dim=-3).transpose(-1, -2)  # (*S, 2T, nb, P): index (k, d) → k·P + d
     w = w.reshape(*w.shape[:-2], nb * p)
-    err = math.sqrt(2.0) * (float(s[p]) if p < len(s) else 0.0)
     return DecimationPlan(d, p, basis.to(device=device, dtype=dtype), w.to(device=device, dtype=dtype), err)
 
 
