@@ -246,7 +246,7 @@ def _plot(rows, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharey=True)
     for ax, a in zip(axes, sorted({r["a_mm"] for r in rows})):
         sel = [best_torch(rows, c, a) for c in dict.fromkeys(r["case"] for r in rows if r["library"] == "torchglare")
                if not c.startswith("fft2")]
@@ -260,9 +260,10 @@ def _plot(rows, path: Path) -> None:
         ax.set_xlabel("median time per call (ms)")
         ax.set_title(f"a = {a:g} mm, N = {rows[0]['N']}, W = 2.2a")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="center right")
     axes[0].set_ylabel("max |I − I_ref| / max I_ref (Eq. 1 quadrature)")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()  # one legend under both panels: it hides no point
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=3, frameon=False)
+    fig.tight_layout(rect=(0, 0.16, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

@@ -58,7 +58,7 @@ import torch
 
 from ..errors import ParameterError, ShapeError
 from ..validation import integer, is_real
-from ..optics.aperture import draw_disks
+from ..optics.aperture import add_disk_logs, draw_disks
 from ..optics.grid import Grid
 from .pupil import MAX_PUPIL_RADIUS, check_pupil_radius
 
@@ -385,13 +385,12 @@ def _chunks(grid: Grid, particles: ParticleSet):
 def _real_mask(grid: Grid, particles: ParticleSet, tau: float) -> torch.Tensor:
     """Product of ``1 − (1 − τ)·c_k`` over the particles, float64."""
     device = particles.centres.device
-    mask = None
+    # every group's logs into one buffer, one exp: no full-size temporaries per group (their pages,
+    # faulted in afresh each time glibc returned them, were most of spectral_psf's system time)
+    log_mask = torch.zeros(grid.size * grid.size, dtype=torch.float64, device=device)
     for chunk in _chunks(grid, particles):
-        m = draw_disks(grid, chunk.centres, chunk.radii, tau, dtype=torch.float64)
-        mask = m if mask is None else mask.mul_(m)
-    if mask is None:
-        mask = torch.ones(grid.size, grid.size, dtype=torch.float64, device=device)
-    return mask
+        add_disk_logs(log_mask, grid, chunk.centres, chunk.radii, tau)
+    return log_mask.exp_().reshape(grid.size, grid.size)
 
 
 def _layered_mask(grid: Grid, particles: ParticleSet, w: complex | float) -> torch.Tensor:
@@ -403,11 +402,20 @@ def _layered_mask(grid: Grid, particles: ParticleSet, w: complex | float) -> tor
     """
     device = particles.centres.device
     dtype = torch.complex128 if isinstance(w, complex) else torch.float64
-    mask = torch.ones(grid.size, grid.size, dtype=dtype, device=device)
+    n = grid.size
+    mask = torch.ones(n, n, dtype=dtype, device=device)
+    m = torch.empty(n * n, dtype=torch.float64, device=device)  # one buffer for every layer's opaque mask
     for layer in _layers(grid, particles):
+        # a layer's groups share no pixel, so their opaque masks multiply into one: one exp per layer
+        m.zero_()
         for chunk in _chunks(grid, layer):
-            m = draw_disks(grid, chunk.centres, chunk.radii, 0.0, dtype=torch.float64)
-            mask.mul_(1 - w * (1 - m))
+            add_disk_logs(m, grid, chunk.centres, chunk.radii, 0.0)
+        m.exp_().sub_(1.0)  # m − 1; the layer's factor 1 − w·(1 − m) = 1 + w·(m − 1)
+        mm = m.view(n, n)
+        if isinstance(w, complex):
+            mask.mul_(torch.complex(mm * w.real + 1.0, mm * w.imag))
+        else:
+            mask.mul_(mm.mul_(w).add_(1.0))
     return mask
 
 

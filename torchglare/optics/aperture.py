@@ -130,6 +130,22 @@ def draw_disks(
     Shape:
         Output ``(grid.size, grid.size)`` on the device of ``centres``.
     """
+    n = grid.size
+    if centres.ndim == 2 and centres.shape[0] == 0:
+        return torch.ones(n, n, dtype=dtype, device=centres.device)
+    log_mask = torch.zeros(n * n, dtype=torch.float64, device=centres.device)
+    add_disk_logs(log_mask, grid, centres, radii, transmission)
+    return torch.exp(log_mask).reshape(n, n).to(dtype)
+
+
+def add_disk_logs(log_mask: torch.Tensor, grid: Grid, centres: torch.Tensor, radii, transmission=0.0) -> torch.Tensor:
+    """Adds ``log(1 − (1 − transmission[k])·coverage)`` of each disk into ``log_mask`` (flat, float64, in
+    place) and returns it: :func:`draw_disks` is ``exp`` of it from zeros, and many groups of disks drawn
+    into one buffer cost one ``exp`` and no full-size temporary per group.
+
+    Shape:
+        ``log_mask``: ``(grid.size², )``; ``centres`` ``(K, 2)``, ``radii`` ``(K,)``.
+    """
     if centres.ndim != 2 or centres.shape[-1] != 2:
         raise ShapeError(f"centres must have shape (K, 2), got {tuple(centres.shape)}")
     k = centres.shape[0]
@@ -140,7 +156,7 @@ def draw_disks(
     tau = torch.as_tensor(transmission, dtype=torch.float64, device=device).expand(k) if k else radii
     n = grid.size
     if k == 0:
-        return torch.ones(n, n, dtype=dtype, device=device)
+        return log_mask
     if not torch.all(radii > 0):
         raise ParameterError("radii must be positive")
     if not torch.all((tau >= 0) & (tau <= 1)):
@@ -169,9 +185,8 @@ def draw_disks(
     factor = 1 - (1 - tau[:, None, None]) * cov
     keep = inside.expand_as(cov)
     # product of overlapping factors as a sum of logs; an opaque, fully covered pixel gives exp(-690) = 0
-    log_mask = torch.zeros(n * n, dtype=torch.float64, device=device)
     log_mask.index_add_(0, flat[keep], torch.log(factor[keep].clamp_min(1e-300)))
-    return torch.exp(log_mask).reshape(n, n).to(dtype)
+    return log_mask
 
 
 def _check_radius(radius, name: str) -> None:

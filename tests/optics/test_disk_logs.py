@@ -1,0 +1,49 @@
+"""Particles drawn group by group into one log buffer (``add_disk_logs``, one ``exp``) equal the product
+of each group's own ``draw_disks`` mask, as the particle mask was formed before."""
+
+import torch
+
+from torchglare import optics
+from torchglare.eye import particles as pmod
+from torchglare.optics.aperture import add_disk_logs, draw_disks
+
+
+def test_groups_into_one_buffer_equal_the_product_of_masks(monkeypatch):
+    g = optics.Grid(256, 2.2e-3)
+    gen = torch.Generator().manual_seed(3)
+    centres = (torch.rand(300, 2, generator=gen, dtype=torch.float64) - 0.5) * 2.0e-3
+    radii = 5e-6 + 40e-6 * torch.rand(300, generator=gen, dtype=torch.float64)
+    ps = pmod.ParticleSet(centres, radii)
+    monkeypatch.setattr(pmod, "_MAX_STENCIL_ELEMENTS", 2000)  # many groups
+    groups = pmod._chunks(g, ps)
+    assert len(groups) > 5
+    for tau in (0.0, 0.3):
+        want = torch.ones(256, 256, dtype=torch.float64)
+        for c in groups:
+            want *= draw_disks(g, c.centres, c.radii, tau, dtype=torch.float64)
+        got = pmod._real_mask(g, ps, tau)
+        assert got.shape == (256, 256) and got.dtype == torch.float64
+        assert float((got - want).abs().max()) < 1e-12
+        assert float(got.min()) < 0.5 if tau == 0.0 else float(got.min()) >= 0.0  # particles are drawn
+    empty = torch.zeros(256 * 256, dtype=torch.float64)
+    assert add_disk_logs(empty, g, centres[:0], radii[:0]) is empty and not empty.any()
+
+
+def test_layered_mask_one_buffer_per_layer_equals_per_group_factors(monkeypatch):
+    """Layers drawn into one buffer (one exp per layer) = the product of ``1 − w·(1 − m)`` per group."""
+    g = optics.Grid(256, 2.2e-3)
+    gen = torch.Generator().manual_seed(5)
+    centres = (torch.rand(200, 2, generator=gen, dtype=torch.float64) - 0.5) * 2.0e-3
+    radii = 5e-6 + 40e-6 * torch.rand(200, generator=gen, dtype=torch.float64)
+    ps = pmod.ParticleSet(centres, radii)
+    monkeypatch.setattr(pmod, "_MAX_STENCIL_ELEMENTS", 3000)
+    layers = pmod._layers(g, ps)
+    assert len(layers) > 1 and any(len(pmod._chunks(g, layer)) > 1 for layer in layers)
+    for w in (2.0, 1 - complex(0.6, 0.5)):  # transmission −1 (phase π) and a complex one
+        want = torch.ones(256, 256, dtype=torch.complex128 if isinstance(w, complex) else torch.float64)
+        for layer in layers:
+            for c in pmod._chunks(g, layer):
+                want *= 1 - w * (1 - draw_disks(g, c.centres, c.radii, 0.0, dtype=torch.float64))
+        got = pmod._layered_mask(g, ps, w)
+        assert got.dtype == want.dtype and float((got - want).abs().max()) < 1e-12
+        assert float((got - 1).abs().max()) > 0.5  # particles are drawn
