@@ -8,13 +8,17 @@ from torchglare.eye import particles as pmod
 from torchglare.optics.aperture import add_disk_logs, draw_disks
 
 
+def _particles(monkeypatch, seed: int, count: int, stencil: int):
+    """A 256² grid, ``count`` random disks, and groups of at most ``stencil`` pixels (many groups)."""
+    gen = torch.Generator().manual_seed(seed)
+    centres = (torch.rand(count, 2, generator=gen, dtype=torch.float64) - 0.5) * 2.0e-3
+    radii = 5e-6 + 40e-6 * torch.rand(count, generator=gen, dtype=torch.float64)
+    monkeypatch.setattr(pmod, "_MAX_STENCIL_ELEMENTS", stencil)
+    return optics.Grid(256, 2.2e-3), centres, radii, pmod.ParticleSet(centres, radii)
+
+
 def test_groups_into_one_buffer_equal_the_product_of_masks(monkeypatch):
-    g = optics.Grid(256, 2.2e-3)
-    gen = torch.Generator().manual_seed(3)
-    centres = (torch.rand(300, 2, generator=gen, dtype=torch.float64) - 0.5) * 2.0e-3
-    radii = 5e-6 + 40e-6 * torch.rand(300, generator=gen, dtype=torch.float64)
-    ps = pmod.ParticleSet(centres, radii)
-    monkeypatch.setattr(pmod, "_MAX_STENCIL_ELEMENTS", 2000)  # many groups
+    g, centres, radii, ps = _particles(monkeypatch, 3, 300, 2000)
     groups = pmod._chunks(g, ps)
     assert len(groups) > 5
     for tau in (0.0, 0.3):
@@ -31,12 +35,7 @@ def test_groups_into_one_buffer_equal_the_product_of_masks(monkeypatch):
 
 def test_layered_mask_one_buffer_per_layer_equals_per_group_factors(monkeypatch):
     """Layers drawn into one buffer (one exp per layer) = the product of ``1 − w·(1 − m)`` per group."""
-    g = optics.Grid(256, 2.2e-3)
-    gen = torch.Generator().manual_seed(5)
-    centres = (torch.rand(200, 2, generator=gen, dtype=torch.float64) - 0.5) * 2.0e-3
-    radii = 5e-6 + 40e-6 * torch.rand(200, generator=gen, dtype=torch.float64)
-    ps = pmod.ParticleSet(centres, radii)
-    monkeypatch.setattr(pmod, "_MAX_STENCIL_ELEMENTS", 3000)
+    g, _, _, ps = _particles(monkeypatch, 5, 200, 3000)
     layers = pmod._layers(g, ps)
     assert len(layers) > 1 and any(len(pmod._chunks(g, layer)) > 1 for layer in layers)
     for w in (2.0, 1 - complex(0.6, 0.5)):  # transmission −1 (phase π) and a complex one
