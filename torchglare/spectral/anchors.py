@@ -44,11 +44,18 @@ SCALED_METHODS = ("ochoa", "fresnel")
 
 
 def support_radius(mask: torch.Tensor, grid: Grid) -> float:
-    """Distance (m) from the axis to the farthest sample of ``mask`` that lets light through (one host read)."""
+    """Distance (m) from the axis to the farthest sample of ``mask`` that lets light through (one host read).
+
+    Row by row, the farthest open sample is the first or the last open one: only byte-sized planes of
+    N² are formed (no float64 r² plane, whose pages were a visible part of ``spectral_psf``'s system time)."""
     x = grid.coords(dtype=torch.float64, device=mask.device)
-    r2 = x[:, None] ** 2 + x[None, :] ** 2
-    on = mask != 0
-    return math.sqrt(float(r2[on].max())) if bool(on.any()) else 0.0
+    on = (mask != 0).view(torch.uint8)
+    n = on.shape[-1]
+    first = on.argmax(dim=-1)  # the first open column of each row (0 for a closed row)
+    last = (n - 1) - on.flip(-1).argmax(dim=-1)
+    reach = torch.maximum(x[first] ** 2, x[last] ** 2) + x ** 2
+    r2 = torch.where(on.amax(dim=-1) > 0, reach, torch.zeros_like(reach)).max()
+    return math.sqrt(float(r2))
 
 
 def sub_samples_resolve(mask: torch.Tensor, grid: Grid, out: Grid, wavelengths, supersample: int, focal_length: float,
