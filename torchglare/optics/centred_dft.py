@@ -118,8 +118,9 @@ def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | N
     ``cache``: a dict in which the ``[cos; sin]`` matrix is kept (keyed by N, m, dtype, device and the
     shape of ``step``). ``decimate``: the first axis by blocks of rows and a rank-P factorisation
     (:mod:`~torchglare.optics.decimated_dft`, every kernel entry within the working precision's ε):
-    ``"auto"`` when cheaper than the dense matrix and ``step`` is on the CPU (the plan is formed from
-    host values: on a GPU that would be a host synchronisation), ``"force"`` whenever a rank below the
+    ``"auto"`` when cheaper than the dense matrix, a ``cache`` keeps the plan, and ``step`` is on the CPU
+    or ``host_step`` is given (the plan is formed from host values: reading a GPU's would be a host
+    synchronisation), ``"force"`` whenever a rank below the
     block size exists, ``False`` the exact dense matrix. ``host_step``: ``step``'s values on the host
     (numpy), when the caller knows them: the plan is then formed without reading ``step`` back.
 
@@ -137,8 +138,10 @@ def centred_zoom_dft2(x: torch.Tensor, m: int, step, *, factor: torch.Tensor | N
         if cache is not None:
             cache[key] = cs
     plan = None
-    # the plan reads the frequencies on the host: off the CPU, only when forced (it would synchronise)
-    if decimate == "force" or (decimate and (host_step is not None or step_t.device.type == "cpu")):
+    # "auto" plans only where the plan is kept (``cache``): building one costs ~20–90 ms, about what it
+    # saves on one 2048² call; and from host frequencies only (reading a GPU's would synchronise)
+    if decimate == "force" or (decimate and cache is not None
+                               and (host_step is not None or step_t.device.type == "cpu")):
         pkey = ("decimated", decimate, n, m, cdt, x.device, step_t.shape)
         plan = False if cache is None else cache.get(pkey, False)
         if plan is False:
