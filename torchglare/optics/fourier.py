@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ..errors import ParameterError
@@ -28,6 +29,7 @@ def fourier_window(
     fft_size: int | None = None,
     cache: dict | None = None,
     factor: torch.Tensor | None = None,
+    host_scale=None,
 ) -> torch.Tensor:
     """``G(x, y) = Σ_n g[n] exp(-2πj (x·x_n + y·y_n) / scale)`` at the samples of ``out``.
 
@@ -51,19 +53,24 @@ def fourier_window(
             algorithm, the window is centred on the axis and
             :func:`~torchglare.optics.centred_dft.centred_zoom_dft2` evaluates it (real GEMMs, half
             the multiply-adds, a real ``g`` never cast to complex).
+        host_scale: ``scale``'s values on the host (numpy), when the caller knows them: the centred
+            DFT's block plan is then formed without reading ``scale`` back (no host synchronisation).
 
     Shape:
         Output ``(..., M, M)`` with the batch shape of ``g`` and ``scale`` broadcast.
     """
     scale = torch.as_tensor(scale, dtype=torch.float64, device=g.device)
     if transform == "czt" and offset == 0.0 and _matrix_path(g, out.size, algorithm):
-        return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache)
+        host_step = None if host_scale is None else out.spacing * grid.spacing / np.asarray(host_scale, dtype=np.float64)
+        return centred_zoom_dft2(g, out.size, out.spacing * grid.spacing / scale, factor=factor, cache=cache,
+                                 decimate=_DECIMATE[algorithm], host_step=host_step)
     if factor is not None:
         g = apply(g, factor)
     if transform == "czt":
         step = out.spacing * grid.spacing / scale
         start = (offset - out.centre * out.spacing) * grid.spacing / scale
-        return zoom_dft2(g, out.size, step, start, algorithm=algorithm, cache=cache)
+        return zoom_dft2(g, out.size, step, start, algorithm="matmul" if algorithm == "decimated" else algorithm,
+                         cache=cache)
     if transform != "fft":
         raise ParameterError(f"transform must be one of {TRANSFORMS}, got {transform!r}")
     n = grid.size
@@ -85,9 +92,14 @@ def fourier_window(
     return resample_field(spectrum, src_spacing.reshape(-1), out, offset=offset)
 
 
+# algorithm → centred_zoom_dft2's decimate: "matmul" is the exact dense matrix
+_DECIMATE = {"auto": "auto", "decimated": "force", "matmul": False}
+
+
 def _matrix_path(g: torch.Tensor, m: int, algorithm: str) -> bool:
     n = g.shape[-1]
-    return g.shape[-2] == n and (algorithm == "matmul" or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul"))
+    return g.shape[-2] == n and (algorithm in ("matmul", "decimated")
+                                 or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul"))
 
 
 def output_phase(out: Grid, wavelength_medium: torch.Tensor, distance: float, offset: float, dtype) -> torch.Tensor:
