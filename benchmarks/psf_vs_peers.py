@@ -257,6 +257,7 @@ def _plot(rows, path: Path) -> None:
                        label=f"{r['library'].split()[0]} {r['case'].split(' (')[0]}, {r['dtype']}, {r['threads']} thr")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # a range under a decade labels every minor tick
         ax.set_xlabel("median time per call (ms)")
         ax.set_title(f"a = {a:g} mm, N = {rows[0]['N']}, W = 2.2a")
         ax.grid(True, which="both", alpha=0.3)
