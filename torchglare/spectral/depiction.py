@@ -127,8 +127,8 @@ def continue_texture(texture: torch.Tensor, size: int, contrast=None) -> torch.T
     ``r_b·2^(k−1)`` to ``r_b·2^k``) is the annulus ``r_a = 0.45·(M//2)`` … ``r_b`` scaled radially by
     ``2^k`` — so needles lengthen with the radius, as the spectral smear makes them — with arc lengths
     kept (the ring is ``2^k`` turns of the source ring, each rotated by its own multiple of the golden
-    angle), so needles keep their width; the start of each period is cross-faded (power-preserving) from the previous one,
-    read past ``r_b``. On every ring the deviation from 1 is scaled to the source ring's own std times
+    angle), so needles keep their width; the start of each period is cross-faded (power-preserving)
+    from the previous one, read past ``r_b``. On every ring the deviation from 1 is scaled to the source ring's own std times
     ``contrast(r) / contrast(r_source)`` (radii in pixels; default ``r^(-1/2)``, :func:`needle_contrast`
     for an eye), so resampling does not smooth the needles away.
     """
