@@ -57,6 +57,29 @@ def test_tail_conserves_energy_and_has_no_edge(pair):
     assert float(steps.max()) <= 1.0 + 1e-9 and float(steps[:30].min()) > 0.75  # falls smoothly, no step at the seam
 
 
+@pytest.mark.parametrize("share", [0.5, 0.2])
+def test_tail_meets_the_seam_when_the_light_budget_binds(pair, share):
+    """Less light reported outside than the model's far field would carry: the tail must still meet the
+    computed kernel at the seam (no dark step around every source) and fall faster farther out."""
+    small, _ = pair
+    free = extend_psf(small, EYE, 121)
+    gained = free.kernels.sum((-2, -1)) - small.kernels.sum((-2, -1))  # what the unconstrained tail holds
+    assert float(gained.min()) > 0
+    tight = dataclasses.replace(small, outside=small.outside - (1 - share) * gained)
+    ext = extend_psf(tight, EYE, 121)
+    assert torch.allclose(ext.kernels.sum((-2, -1)) + ext.outside, small.kernels.sum((-2, -1)) + tight.outside, atol=1e-12)
+    assert float((ext.outside / tight.outside).max()) < 0.01  # (nearly) the whole budget is used
+    for got, ref in zip(ext.kernels, free.kernels):
+        e, r = _rings(got), _rings(ref)
+        seam = small.out.size // 2
+        assert torch.allclose(e[: seam - 3], r[: seam - 3], rtol=1e-9)  # the computed kernel
+        ratio = e[seam - 3 : seam + 4] / r[seam - 3 : seam + 4]
+        # across the seam the ratio bends, it does not step (a tail scaled down as a whole steps to ~share)
+        assert float(ratio[4]) > 0.85 and float(ratio.diff().max()) <= 1e-9, ratio
+        far = e[2 * seam : 2 * seam + 10] / r[2 * seam : 2 * seam + 10]
+        assert float(far.max()) < 1.0, far  # the light that does not fit is taken from the far field
+
+
 def test_tail_never_adds_light(pair):
     small, _ = pair
     closed = dataclasses.replace(small, outside=torch.zeros(4, dtype=torch.float64))  # nothing reported outside

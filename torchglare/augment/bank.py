@@ -61,7 +61,7 @@ from ..spectral.wavelength_step import needle_wavelengths
 
 __all__ = ["PSFBank", "bank_sampling", "radial_taper"]
 
-_VERSION = 4  # 2: depiction; 3: window + tail, foveal needle wavelengths; 4: needles continued by radial scaling
+_VERSION = 5  # 2: depiction; 3: window + tail, foveal needle wavelengths; 4: needles continued by radial scaling; 5: tail continuous at the seam
 _WINDOW = 65  # default propagated window, pixels
 _FOVEAL_MAX_STEP = 20e-9  # the foveal kernel's coarsest wavelength step (finer where its needles need it)
 _LAMBDA_RANGE = (380e-9, 780e-9)

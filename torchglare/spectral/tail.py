@@ -48,14 +48,42 @@ def _radial_model(eye, centres, weights, radii: torch.Tensor) -> torch.Tensor:
     return w @ per_band
 
 
+def _steepening(free: torch.Tensor, rho: torch.Tensor, seam: float, fraction: torch.Tensor) -> torch.Tensor:
+    """Per channel, the exponent ``α ≥ 0`` for which ``Σ free · (ρ/seam)^−α`` (``ρ ≥ seam``) is ``fraction``
+    of ``Σ free``: 0 where ``fraction ≥ 1``, NaN where even a tail ending at the seam carries more.
+    Solved by bisection on the ring sums (128 log-spaced bins of ``ρ`` beyond the seam)."""
+    out = torch.zeros(free.shape[0], dtype=torch.float64)
+    r = (rho / seam).clamp_min(1.0).reshape(-1)
+    bins = torch.bucketize(r.log(), torch.linspace(0.0, float(r.max().log()) + 1e-9, 129, dtype=torch.float64)[1:-1])
+    centre = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, r) / torch.bincount(bins, minlength=128).clamp_min(1)
+    centre[0] = 1.0  # the fade ring and the seam: never steepened
+    for c in range(free.shape[0]):
+        if not fraction[c] < 1:
+            continue
+        rings = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, free[c].reshape(-1))
+        goal = float(fraction[c]) * float(rings.sum())
+        if float(rings[0]) >= goal:
+            out[c] = float("nan")
+            continue
+        lo, hi = 0.0, 64.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if float((rings * centre ** -mid).sum()) > goal else (lo, mid)
+        out[c] = hi
+    return out
+
+
 def extend_psf(psf, eye, size: int):
     """``psf`` on a ``size × size`` window of the same pitch, its tail from the ensemble-mean model.
 
     The computed ``M × M`` kernels are kept inside their inscribed circle and cross-faded (raised
-    cosine over its outer ``M/16`` pixels) into ``c · K̄_c(ρ) · Δ²`` (``K̄_c`` the channel-weighted
-    mean profile, Δ the pixel pitch), ``c`` matching the computed kernel over the fade ring,
-    lowered where needed so that the kernel gains no light (its sum stays at most what the window
-    held plus ``outside``). The tail is a disc of
+    cosine over its outer ``M/16`` pixels) into ``c · K̄_c(ρ) · (ρ/ρ_s)^−α · Δ²`` (``K̄_c`` the
+    channel-weighted mean profile, Δ the pixel pitch, ρ_s the seam's radius, the power 1 inside it), ``c``
+    matching the computed kernel over the fade ring, so the ring mean is continuous across the seam.
+    The kernel gains no light (its sum stays at most what the window held plus ``outside``): where the
+    model's far field would carry more than that, it falls faster beyond the seam (``α > 0``, the
+    smallest that fits) instead of being lowered as a whole, which would show as a dark step around
+    every bright source. Only where even ``α → ∞`` cannot fit is ``c`` lowered. The tail is a disc of
     radius ``(size // 2)·Δ`` that fades to zero (raised cosine) over its outer 30 %, so no edge
     shows however bright the source. ``outside`` changes by what the kernel gains, so every
     kernel's sum plus its ``outside`` is still 1. ``size ≤ M``
@@ -107,9 +135,12 @@ def extend_psf(psf, eye, size: int):
     outside = torch.cat([psf.outside.cpu().double(), (1.0 - psf.luminance.double().sum()).reshape(1).cpu()]).clamp_min(0.0)
     match = big[:, ring].sum(-1) / model[:, ring].sum(-1).clamp_min(1e-300)
     dropped = (big * (1 - keep)).sum((-2, -1))
-    budget = (dropped + outside) / (model * (1 - keep)).sum((-2, -1)).clamp_min(1e-300)
-    scale = torch.minimum(match, budget)
-    tail = scale[:, None, None] * model * (1 - keep)
+    free = model * (1 - keep)
+    budget = (dropped + outside) / free.sum((-2, -1)).clamp_min(1e-300)
+    steep = _steepening(free, rho, seam, budget / match.clamp_min(1e-300))
+    scale = torch.where(steep.isfinite(), match, torch.minimum(match, budget))
+    tail = scale[:, None, None] * free * (rho / seam).clamp_min(1.0)[None] ** -steep.nan_to_num(0.0)[:, None, None]
+    tail = tail * ((dropped + outside) / tail.sum((-2, -1)).clamp_min(1e-300)).clamp(max=1.0)[:, None, None]
     out = (big * keep + tail).to(dtype).to(device)
     held = tail.sum((-2, -1)) - dropped
     info = dict(psf.info, tail=dict(size=size, computed=m, scale=[float(s) for s in scale], held=[float(h) for h in held]))
