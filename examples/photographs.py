@@ -47,8 +47,9 @@ def main() -> None:
         image = read_exr(path).double().clamp_min(0)[None]  # a few slightly negative pixels in the file
         if args.quick:
             image = torch.nn.functional.interpolate(image, scale_factor=0.25, mode="area")
-        # the automatic white and the fovea depiction, as the CLI uses them; the plain image reuses that white
-        g = Glare(math.radians(fov), exposure=exposure, depiction="fovea", progress=True, **(QUICK if args.quick else CAPS))
+        # the automatic white, the fovea depiction and the lights as points, as the CLI uses them; the plain image reuses that white
+        g = Glare(math.radians(fov), exposure=exposure, depiction="fovea", sources="points", progress=True,
+                  **(QUICK if args.quick else CAPS))
         with torch.no_grad():
             glared, info = g.forward_info(image)
             glared, white = glared[0], info.ref_white

@@ -110,6 +110,12 @@ def add_glare_options(p: argparse.ArgumentParser, *, caps: dict[str, str]) -> No
                    "the brightest source's glare saturates only at its core), cd/m², or a percentile such as p99")
     g.add_argument("--depiction", choices=("fovea", "physical"), default="fovea", help="'fovea' (default): the needles "
                    "the fovea resolves, with the physical light per ring; 'physical': the retinal image at display pitch")
+    g.add_argument("--sources", choices=("points", "pixels"), default="points", help="'points' (default): each "
+                   "compact light (at most --point-size pixels on a side) keeps its shape and gets the whole pattern of a "
+                   "point carrying its light, as the paper places its patterns around the lights (Sec. 7.3): needles not "
+                   "averaged over the light's width; 'pixels': every source pixel convolved (the retinal image)")
+    g.add_argument("--point-size", type=count, default=64, metavar="N",
+                   help="the largest side, in pixels, of a light drawn as a point (default 64)")
     g.add_argument("--ref-black", type=number("luminance in cd/m² or 'auto'", zero=True, auto=True), default="auto", metavar="L", help="luminance shown as black: 'auto' "
                    "(default: 0, raised for dark scenes until their background shows dark) or cd/m²")
     g.add_argument("--k-cone", type=number("sensitivity"), default=1.0, help="cone sensitivity (Eq. 16, default 1)")

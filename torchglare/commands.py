@@ -40,7 +40,8 @@ def _glare(args, fov: float, image, *, eye, exposure: float = 1.0):
                  ref_white=white, k_cone=args.k_cone, k_rod=args.k_rod, encoding=args.encoding,
                  **({"rod_saturation": args.rod_saturation} if hasattr(args, "rod_saturation") else {}),
                  max_wavelengths=args.max_wavelengths, max_window=args.max_window, max_pupil_size=args.max_pupil_size,
-                 depiction=getattr(args, "depiction", "physical"), cache=not args.no_cache, progress=True), why
+                 depiction=getattr(args, "depiction", "physical"), sources=getattr(args, "sources", "pixels"),
+                 point_size=getattr(args, "point_size", 64), cache=not args.no_cache, progress=True), why
 
 
 def _write(png: Path | None, display, exr: Path | None, hdr) -> None:

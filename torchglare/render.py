@@ -135,6 +135,10 @@ def describe_run(glare, run: GlareRun, why_white: str, timings: dict, *, indent:
                          f"display pixel (×{dep['magnification']:.1f} across; --depiction physical for the retinal image)")
         elif glare.depiction == "fovea":
             lines.append("depiction fovea: the display's pixels are as fine as the fovea's, so the physical kernel is drawn")
+        if glare.sources == "points":
+            lines.append(f"sources as points: {info.points} compact light(s) (≤ {glare.point_size} pixels on a side) keep "
+                         f"their shape, each with the whole pattern of a point carrying its light around it, as the paper "
+                         f"places its patterns (Sec. 7.3); --sources pixels convolves every source pixel (the retinal image)")
         lines.append(_capped_lines(p, run.uncapped))
     lines.append(f"reference white {info.ref_white:.3g} cd/m² ({why_white}), black {info.ref_black:.3g} cd/m²"
                  + (" (library rule: raised until a dark background shows dark)" if glare.fixed_black is None else ""))

@@ -28,6 +28,7 @@ from ..spectral.depiction import foveal_pitch
 from .derived_psf import derived_psf
 from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
+from .point_sources import POINT_SIZE, PointSources
 from .sources import add_glare, clamp_unit
 
 __all__ = ["Glare", "glare", "GlareInfo", "luminance_of", "quantised_pupil_radius", "PUPIL_STEP"]
@@ -37,6 +38,7 @@ _COMPUTE = (torch.float32, torch.float64)  # other floating dtypes are computed 
 
 
 DEPICTIONS = ("physical", "fovea")
+SOURCES = ("pixels", "points")
 
 
 def quantised_pupil_radius(luminance: float, step: float = PUPIL_STEP) -> float:
@@ -77,8 +79,8 @@ class GlareInfo:
     source threshold (cd/m²), the number of source pixels, the plan and the PSF (``None`` when nothing
     glares), the PSF's ``outside`` fractions, the reference white used (cd/m²), the seconds per stage
     (``plan``, ``psf``, ``convolve``, ``response``), the response's input: ``stimulus``, the glared
-    L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods), and the reference
-    black used (cd/m²)."""
+    L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods), the reference
+    black used (cd/m²) and the number of sources drawn as points (``sources="points"``)."""
 
     adaptation: float
     threshold: float
@@ -90,6 +92,7 @@ class GlareInfo:
     timings: dict = field(default_factory=dict)
     stimulus: torch.Tensor | None = None
     ref_black: float = 0.0
+    points: int = 0
 
 
 def _check_image(image: torch.Tensor, check_finite: bool) -> None:
@@ -138,6 +141,8 @@ def glare(
     check_finite: bool = True,
     pupil_step: float = PUPIL_STEP,
     depiction: str = "physical",
+    sources: str = "pixels",
+    point_size: int = POINT_SIZE,
 ) -> torch.Tensor:
     """Functional twin of :class:`Glare` (the same settings; ``psf`` and ``threshold`` as in
     :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
@@ -216,6 +221,13 @@ class Glare(nn.Module):
             (:mod:`torchglare.spectral.depiction`: the same light per ring around each source, with
             the needles the fovea resolves, each 0.5 arcmin drawn as one display pixel; the same as
             ``"physical"`` when the display's pixels are that fine already).
+        sources: ``"pixels"`` (every source pixel convolved with the PSF: the retinal image, exact) or
+            ``"points"`` (:mod:`~torchglare.pipeline.point_sources`: each compact bright source — at most
+            ``point_size`` pixels on a side, found by :func:`~torchglare.pipeline.components.compact_components`
+            — keeps its own shape near its centre and gets the whole pattern of a point carrying its
+            light around it, as the paper places its patterns around the lights (Sec. 7.3); the same
+            light per channel, the needles not averaged over the source's width).
+        point_size: the largest side, in pixels, of a source drawn as a point (``sources="points"``).
 
     Shape:
         - Input: ``(B, 3, H, W)`` or ``(3, H, W)``, linear RGB (× ``exposure`` in cd/m²).
@@ -227,6 +239,10 @@ class Glare(nn.Module):
         super().__init__()
         s = settings
         self.depiction = choice(s.depiction, "depiction", DEPICTIONS)
+        self.sources = choice(s.sources, "sources", SOURCES)
+        if isinstance(s.point_size, bool) or not isinstance(s.point_size, int) or not 1 <= s.point_size <= 4096:
+            raise ParameterError(f"point_size must be a number of pixels in [1, 4096], got {s.point_size!r}")
+        self.point_size = s.point_size
         self.field_of_view = _angle(s.field_of_view)
         if not (isinstance(s.exposure, numbers.Real) and math.isfinite(s.exposure) and s.exposure > 0):
             raise ParameterError(f"exposure must be a positive, finite factor, got {s.exposure!r}")
@@ -452,8 +468,11 @@ class Glare(nn.Module):
         t2 = time.perf_counter()
         mask = (y >= threshold).to(stim.dtype)
         n_src = int(mask.sum())
+        points = None
         if psf is not None and n_src:
-            glared = add_glare(stim, psf, mask, cache=self.plans.kernels)
+            if self.sources == "points":
+                points = PointSources(y, threshold, self.point_size)
+            glared = add_glare(stim, psf, mask, cache=self.plans.kernels, points=points)
         else:
             glared = stim
         t["convolve"] = time.perf_counter() - t2
@@ -479,7 +498,7 @@ class Glare(nn.Module):
             out = clamp_unit(out)
         t["response"] = time.perf_counter() - t3
         info = GlareInfo(adaptation, threshold, n_src, plan, psf, None if psf is None else psf.outside, _scalar(white), t,
-                         glared.detach(), _scalar(black))
+                         glared.detach(), _scalar(black), 0 if points is None else points.count)
         return out, info
 
 

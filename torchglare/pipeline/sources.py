@@ -29,6 +29,12 @@ def _smooth_from(psf) -> int | None:
     return int(tail["computed"]) // 2 + 1
 
 
+def _centre(kernels: torch.Tensor, radius: int) -> torch.Tensor:
+    c = kernels.shape[-1] // 2
+    r = min(radius, c)
+    return kernels[..., c - r : c + r + 1, c - r : c + r + 1]
+
+
 def prepare_convolution(kernels: torch.Tensor, height: int, width: int, smooth_from: int | None = None):
     """The convolution of ``height × width`` images with ``kernels``: multi-resolution
     (:class:`~torchglare.pipeline.far_field.FarFieldConvolution`) where the kernels are smooth beyond
@@ -47,7 +53,7 @@ def prepare_convolution(kernels: torch.Tensor, height: int, width: int, smooth_f
 
 
 def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=None,
-              far_round_off: bool = True, cache=None) -> torch.Tensor:
+              far_round_off: bool = True, cache=None, points=None) -> torch.Tensor:
     """``kernels ⊛ (weight · gain · stimulus) + (1 − weight) · stimulus`` (zero-padded FFT convolution).
 
     Args:
@@ -61,6 +67,8 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
             (:func:`source_support`), so pixels far from every source come back bitwise.
         cache: a :class:`~torchglare.pipeline.kernel_cache.KernelCache` keeping the kernels' spectra
             for the next call (``None``: prepared and dropped).
+        points: ``None``, or a :class:`~torchglare.pipeline.point_sources.PointSources` of the call: its
+            compact sources' patterns placed around their centres (``sources="points"``).
 
     Shape:
         Output ``(B, C, H, W)``, like ``stimulus``.
@@ -73,19 +81,30 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
     smooth = _smooth_from(psf)
     h, w = stimulus.shape[-2:]
 
+    sources = stimulus * weight if gain is None else stimulus * (weight * gain)
+    near = None
+    if points is not None:
+        sources, moved, near = points.collapse(sources, torch.cat([_centre(t, points.reach) for t in owners], dim=-3))
+    # with points, one float64 convolution of all the light: a float32 FFT's round-off, relative to the
+    # points' concentrated peaks, would reach the dark pixels (PointSources.collapse)
+    work = stimulus.dtype if near is None else torch.float64
+
     def prepare():
         k = psf.kernels if psf is not None else kernels
-        return prepare_convolution(k.to(dtype=stimulus.dtype, device=stimulus.device), h, w, smooth)
+        return prepare_convolution(k.to(dtype=work, device=stimulus.device), h, w, smooth)
 
     if cache is None or any(t.requires_grad for t in owners):
         convolve = prepare()
     else:
-        convolve = cache.get(owners, (h, w, stimulus.dtype, stimulus.device, smooth), prepare)
-    sources = stimulus * weight if gain is None else stimulus * (weight * gain)
+        convolve = cache.get(owners, (h, w, work, stimulus.device, smooth), prepare)
+    if near is not None:
+        sources = moved + sources.to(work)
     if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
-        spread = convolve(sources, bright_level(stimulus))
+        spread = convolve(sources, bright_level(stimulus.to(work)))
     else:
         spread = convolve(sources)
+    if near is not None:
+        spread = (spread + near).to(stimulus.dtype)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
     return torch.addcmul(spread, stimulus, 1.0 - weight)  # one pass, no full-size temporary

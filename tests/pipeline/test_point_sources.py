@@ -1,0 +1,169 @@
+"""``sources="points"`` (``pipeline/point_sources.py``): compact lights keep their shape and get the whole,
+unaveraged pattern of a point; the same light per channel; differentiable."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from torchglare import optics, spectral
+from torchglare.eye import Eye, Particles
+from torchglare.pipeline import Glare, fft_convolve
+from torchglare.pipeline.point_sources import PointSources, _blended, blend_radii
+from torchglare.pipeline.sources import add_glare
+
+H, W, M = 72, 90, 61
+
+
+def _needle_kernel(channels=2, spokes=40) -> torch.Tensor:
+    """``r⁻² (1 + 0.9 cos(40 θ))``: needles 0.16 rad apart, normalised, a peak at the centre."""
+    axis = torch.arange(M, dtype=torch.float64) - M // 2
+    y, x = torch.meshgrid(axis, axis, indexing="ij")
+    r = torch.hypot(x, y).clamp_min(0.5)
+    k = (1 + 0.9 * torch.cos(spokes * torch.atan2(y, x))) / r**2
+    k = torch.stack([k * (1 + 0.1 * c) for c in range(channels)])
+    return k / k.sum((-2, -1), keepdim=True)
+
+
+def _scene():
+    y = torch.full((1, 1, H, W), 0.01, dtype=torch.float64)
+    y[..., 30:39, 40:49] = 1e3  # a 9×9 lamp
+    y[..., 10, 12] = 400.0  # a one-pixel star
+    y[..., 60:62, 70:73] = 50.0  # a 2×3 light
+    y[..., 8:11, 84:89] = 80.0  # a light at the border
+    return y
+
+
+def _reference(stim, y, threshold, kernel):
+    """Each compact source convolved on its own: (b·K) ⊛ S_n + ((1 − b)·K) ⊛ P_n, P_n its light on its
+    light-weighted centroid (bilinear), b the blend of its size group."""
+    mask = (y >= threshold).double()
+    sources = stim * mask
+    points = PointSources(y, threshold, 16)
+    out = torch.zeros_like(stim)
+    c = M // 2
+    for n in range(points.count):
+        own = points.owner == n
+        s_n = torch.zeros_like(stim)
+        rr, cc = points.rows[own], points.cols[own]
+        s_n[0, :, rr, cc] = sources[0, :, rr, cc]
+        wy = y[0, 0, rr, cc]
+        cy, cx = float((wy * rr).sum() / wy.sum()), float((wy * cc).sum() / wy.sum())
+        p_n = torch.zeros_like(stim)
+        y0, x0 = math.floor(cy), math.floor(cx)
+        fy, fx = cy - y0, cx - x0
+        for dy, dx, share in ((0, 0, (1 - fy) * (1 - fx)), (0, 1, (1 - fy) * fx), (1, 0, fy * (1 - fx)), (1, 1, fy * fx)):
+            if share > 0:
+                p_n[0, :, y0 + dy, x0 + dx] += share * s_n[0].sum((-2, -1))
+        side = max(int(rr.max() - rr.min()) + 1, int(cc.max() - cc.min()) + 1)
+        r1, r2 = blend_radii(2 ** math.ceil(math.log2(side)))
+        b = torch.zeros_like(kernel)
+        b[:, c - r2 : c + r2 + 1, c - r2 : c + r2 + 1] = _blended(kernel, r1, r2)
+        out += fft_convolve(s_n, b) + fft_convolve(p_n, kernel - b)
+    return out, points
+
+
+def test_split_is_each_source_on_its_own_and_keeps_the_light():
+    g = torch.Generator().manual_seed(1)
+    y = _scene()
+    stim = y.expand(1, 2, H, W) * (1 + 0.2 * torch.rand(1, 2, H, W, dtype=torch.float64, generator=g))
+    kernel = _needle_kernel()
+    expected, points = _reference(stim, y, 10.0, kernel)
+    assert points.count == 4
+    mask = (y >= 10.0).double()
+    got = add_glare(stim, kernel, mask, points=points) - stim * (1 - mask)
+    assert torch.allclose(got, expected, rtol=1e-10, atol=1e-12 * float(expected.max()))
+    # the light per channel: what the plain convolution puts on the image, but for the points' own share
+    # near the border (a point's pattern is shifted by at most half the source's side)
+    plain = fft_convolve(stim * mask, kernel)
+    assert torch.allclose(got.sum((-2, -1)), plain.sum((-2, -1)), rtol=2e-3)
+    inner = stim.clone()  # the lamp alone, its pattern inside the frame: the same light to round-off
+    inner[..., :20, :] = inner[..., 50:, :] = 0.01
+    mi = (inner[:, :1] >= 10.0).double()
+    pts = PointSources(inner[:, :1], 10.0, 16)
+    assert torch.allclose(add_glare(inner, kernel, mi, points=pts).sum((-2, -1)),
+                          add_glare(inner, kernel, mi).sum((-2, -1)), rtol=1e-12)
+
+
+def _ring_contrast(image, centre, r0, r1):
+    axis_y = torch.arange(image.shape[-2], dtype=torch.float64) - centre[0]
+    axis_x = torch.arange(image.shape[-1], dtype=torch.float64) - centre[1]
+    r = torch.hypot(axis_y[:, None], axis_x[None, :])
+    ring = image[(r >= r0) & (r < r1)]
+    return float(ring.std() / ring.mean())
+
+
+def test_a_lamp_keeps_its_needles_beyond_its_blend_and_its_shape_inside():
+    y = torch.full((1, 1, 121, 121), 1e-3, dtype=torch.float64)
+    y[..., 56:65, 56:65] = 1e3  # 9×9: convolved, its needles average away
+    kernel = _needle_kernel(channels=1)
+    mask = (y >= 1.0).double()
+    pts = PointSources(y, 1.0, 16)
+    r1, r2 = blend_radii(16)
+    pixels, points = add_glare(y, kernel, mask), add_glare(y, kernel, mask, points=pts)
+    soft, sharp = _ring_contrast(pixels[0, 0], (60, 60), r2 + 1, 30), _ring_contrast(points[0, 0], (60, 60), r2 + 1, 30)
+    point_pattern = _ring_contrast(kernel[0], (M // 2, M // 2), r2 + 1, 30)
+    assert soft < 0.5 * point_pattern  # the softer glow of a convolved lamp
+    assert sharp > 0.95 * point_pattern  # a point's needles
+    assert torch.allclose(points[0, 0, 56:65, 56:65], pixels[0, 0, 56:65, 56:65], rtol=0.05)  # the lamp itself
+    assert float(points.min()) > 0
+
+
+def test_gradients_flow_to_the_light():
+    g = torch.Generator().manual_seed(2)
+    y = torch.full((1, 1, 14, 16), 0.01, dtype=torch.float64)
+    y[..., 4:6, 5:8] = 30.0
+    y[..., 11, 3] = 20.0
+    pts = PointSources(y, 1.0, 8)
+    kernel = torch.rand(2, 11, 11, dtype=torch.float64, generator=g)
+    mask = (y >= 1.0).double()
+    stim = (y.expand(1, 2, 14, 16) * (1 + 0.1 * torch.rand(1, 2, 14, 16, dtype=torch.float64, generator=g))).requires_grad_()
+    assert torch.autograd.gradcheck(lambda s: add_glare(s, kernel, mask, points=pts), (stim,), eps=1e-6, atol=1e-6)
+
+
+def test_no_compact_source_is_the_plain_convolution():
+    y = torch.full((1, 1, 30, 30), 5.0, dtype=torch.float64)  # one source filling the frame: too large
+    pts = PointSources(y, 1.0, 8)
+    assert pts.count == 0
+    k = _needle_kernel(1)[:, 20:41, 20:41]
+    mask = torch.ones_like(y)
+    assert torch.equal(add_glare(y, k, mask, points=pts), add_glare(y, k, mask))
+
+
+@pytest.fixture(scope="module")
+def small_psf():
+    eye = Eye(1.5e-3, particles=Particles(area_fraction=0.02, seed=3))
+    psf = spectral.spectral_psf(eye, optics.Grid(192, 3.3e-3), out=optics.Grid(41, 41 * 6e-6), cache=False,
+                                wavelengths=spectral.wavelength_samples(450e-9, 650e-9, 100e-9),
+                                check_sampling="ignore", dtype=torch.float64, progress=False)
+    return eye, psf
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_glare_points_mode_keeps_the_light_and_stays_positive(small_psf, dtype):
+    """A 1e6 cd/m² lamp over a 0.02 cd/m² road: points in float32 must not leave FFT round-off on the road."""
+    eye, psf = small_psf
+    x = torch.full((1, 3, 64, 96), 0.02, dtype=dtype)
+    x[..., 20:25, 30:35] = 1e6
+    x[..., 50, 80] = 3e4
+    g_pix = Glare(math.radians(4), eye=eye, ref_white=50.0)
+    g_pts = Glare(math.radians(4), eye=eye, ref_white=50.0, sources="points")
+    _, a = g_pix.forward_info(x, psf=psf, threshold=10.0)
+    _, b = g_pts.forward_info(x, psf=psf, threshold=10.0)
+    assert b.points == 2 and a.points == 0
+    assert torch.allclose(b.stimulus.double().sum((-2, -1)), a.stimulus.double().sum((-2, -1)), rtol=1e-5)
+    assert float(b.stimulus.min()) > 0.0
+    road = torch.zeros(64, 96, dtype=torch.bool)
+    road[:, 60:75] = True  # between the lights: stimulus near the lamp's pattern, but no source
+    exact = Glare(math.radians(4), eye=eye, ref_white=50.0, sources="points").forward_info(
+        x.double(), psf=psf, threshold=10.0)[1].stimulus
+    assert torch.allclose(b.stimulus.double()[..., road], exact[..., road], rtol=1e-4)
+
+
+def test_settings_are_checked():
+    with pytest.raises(Exception, match="sources"):
+        Glare(0.5, sources="blobs")
+    with pytest.raises(Exception, match="point_size"):
+        Glare(0.5, sources="points", point_size=0)

@@ -1,0 +1,157 @@
+"""``sources="points"``: each compact bright source's glare pattern placed around its centre, as the
+paper places its patterns around the lights (Sec. 7.3), while the source keeps its own shape.
+
+Convolving a source ``w`` pixels wide sums ``w²`` shifted copies of the pattern: at radius ``r`` the
+needles, a few pixels apart, are averaged over an arc of about ``w`` pixels and the glare shows as a
+soft glow. For a compact source (:func:`~torchglare.pipeline.components.compact_components`) with
+light ``S`` (all its pixels) and total light ``P`` put on its light-weighted centroid (bilinear, four
+pixels), the kernel is split by a radial blend ``b(r)`` (1 inside ``r₁``, a cos² fall to 0 at ``r₂``):
+
+    K ⊛ S  →  K ⊛ P + (b·K) ⊛ (S − P)  =  (b·K) ⊛ S + ((1 − b)·K) ⊛ P
+
+so inside ``r₁`` the glare is the exact convolution of the source's pixels, beyond ``r₂`` the whole
+pattern of a point carrying the source's light, needles unaveraged. The sources are grouped by size
+(bounding-box side up to 1, 2, 4, 8, … pixels); a group of side ``s`` has ``r₁ = ⌈s/2⌉ + 1`` and
+``r₂ = 2r₁`` (:func:`blend_radii`). Each channel's total is unchanged (``Σ P = Σ S``). ``K ⊛ P`` is
+convolved by the caller (:func:`~torchglare.pipeline.add_glare`, in float64); ``(b·K) ⊛ (S − P)``,
+nonzero within ``r₂`` of a compact source only, in float64 on one tile per source.
+
+Differentiable in the light (the centroids and the labels are held fixed for a call).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .components import compact_components
+from .convolve import fft_convolve
+
+__all__ = ["PointSources", "POINT_SIZE", "blend_radii"]
+
+POINT_SIZE = 64  # a source at most this many pixels on a side is drawn as a point
+
+
+def blend_radii(side: int) -> tuple[int, int]:
+    """``(r₁, r₂)`` in pixels for compact sources up to ``side`` pixels on a side."""
+    r1 = math.ceil(side / 2) + 1
+    return r1, 2 * r1
+
+
+def _blended(kernels: torch.Tensor, r1: int, r2: int) -> torch.Tensor:
+    """``b·K`` on the central ``(2r₂ + 1)²`` samples of ``kernels`` (float64; ``r₂`` at most the kernel's radius)."""
+    c = kernels.shape[-1] // 2
+    r2 = min(r2, c)
+    core = kernels[..., c - r2 : c + r2 + 1, c - r2 : c + r2 + 1].to(torch.float64)
+    axis = torch.arange(-r2, r2 + 1, dtype=torch.float64, device=kernels.device)
+    r = torch.hypot(axis[:, None], axis[None, :])
+    t = ((r - r1) / max(r2 - r1, 1)).clamp(0.0, 1.0)
+    return core * torch.cos(0.5 * math.pi * t) ** 2
+
+
+class PointSources:
+    """The compact sources of one call and their split (module docstring).
+
+    Args:
+        luminance: ``(B, 1, H, W)`` photopic luminance, cd/m² (sets the sources and their centroids).
+        threshold: the glare sources' threshold, cd/m².
+        max_size: the largest side, in pixels, of a source drawn as a point.
+
+    ``count`` is the number of compact sources; ``reach`` the largest ``r₂`` (pixels).
+    """
+
+    def __init__(self, luminance: torch.Tensor, threshold: float, max_size: int = POINT_SIZE):
+        labels = compact_components(luminance, threshold, max_size)
+        b, _, h, w = luminance.shape
+        self.shape = (b, h, w)
+        flat = labels.reshape(-1)
+        self.pixels = (flat >= 0).nonzero().squeeze(1)
+        _, self.owner = torch.unique(flat[self.pixels], return_inverse=True)
+        self.count = n = int(self.owner.max()) + 1 if self.pixels.numel() else 0
+        self.reach = 0
+        if n == 0:
+            return
+        dev = luminance.device
+        self.batch = self.pixels // (h * w)
+        self.rows, self.cols = (self.pixels % (h * w)) // w, self.pixels % w
+        weight = luminance.detach().reshape(-1)[self.pixels].to(torch.float64)
+        total = torch.zeros(n, dtype=torch.float64, device=dev).index_add_(0, self.owner, weight)
+        cy = torch.zeros_like(total).index_add_(0, self.owner, weight * self.rows) / total
+        cx = torch.zeros_like(total).index_add_(0, self.owner, weight * self.cols) / total
+
+        def extreme(values, how):
+            start = torch.full((n,), -1 if how == "amax" else h + w, dtype=torch.int64, device=dev)
+            return start.scatter_reduce(0, self.owner, values, how)
+
+        self.top, self.left = extreme(self.rows, "amin"), extreme(self.cols, "amin")
+        side = torch.maximum(extreme(self.rows, "amax") - self.top, extreme(self.cols, "amax") - self.left) + 1
+        self.group = torch.ceil(torch.log2(side.double())).long()  # sides up to 1, 2, 4, 8, … pixels
+        self.image = extreme(self.batch, "amax")
+        self.reach = blend_radii(2 ** int(self.group.max()))[1]
+        y0, x0 = cy.floor(), cx.floor()
+        fy, fx = cy - y0, cx - x0
+        rows = torch.stack([y0, y0, y0 + 1, y0 + 1]).long().clamp_max(h - 1)
+        cols = torch.stack([x0, x0 + 1, x0, x0 + 1]).long().clamp_max(w - 1)
+        self.splat = (rows, cols, torch.stack([(1 - fy) * (1 - fx), (1 - fy) * fx, fy * (1 - fx), fy * fx]))
+
+    def collapse(self, sources: torch.Tensor, kernels: torch.Tensor):
+        """``(rest, points, near)``: the sources without the compact ones; the compact ones' light on
+        their centroids (float64: a float32 FFT's round-off, relative to these concentrated peaks, would
+        reach the dark pixels); and ``(b·K) ⊛ (S − P)``. The glare is ``K ⊛ rest + K ⊛ points + near``.
+        Without compact sources: ``(sources, None, None)``.
+
+        Shape:
+            ``sources``: ``(B, C, H, W)``; ``kernels``: ``(C, M, M)`` (its central ``(2·reach + 1)²``
+            samples are used); outputs ``(B, C, H, W)``.
+        """
+        if self.count == 0:
+            return sources, None, None
+        b, c, h, w = sources.shape
+        values = sources[self.batch, :, self.rows, self.cols]  # (K, C)
+        flux = sources.new_zeros(self.count, c, dtype=torch.float64).index_add(0, self.owner, values.to(torch.float64))
+        rows, cols, split = self.splat
+        share = split[..., None] * flux  # (4, n, C)
+        last = sources.permute(0, 2, 3, 1)  # (B, H, W, C): one index per pixel, the channels along
+        rest = last.index_put((self.batch, self.rows, self.cols), torch.zeros_like(values)).permute(0, 3, 1, 2)
+        image = self.image.expand(4, self.count)
+        points = sources.new_zeros(b, h, w, c, dtype=torch.float64).index_put(
+            (image.reshape(-1), rows.reshape(-1), cols.reshape(-1)), share.reshape(-1, c), accumulate=True)
+        pad, hp, wp = self._canvas()
+        near = sources.new_zeros(b * hp * wp, c, dtype=torch.float64)  # margins hold every tile: no bounds checks
+        for g in torch.unique(self.group).tolist():
+            self._near(near, g, values.to(torch.float64), share, kernels)
+        near = near.view(b, hp, wp, c)[:, pad : pad + h, pad : pad + w]
+        return rest, points.permute(0, 3, 1, 2), near.permute(0, 3, 1, 2).to(sources.dtype)
+
+    def _canvas(self) -> tuple[int, int, int]:
+        """``(margin, rows, columns)`` of the canvas the tiles are added on: ``reach`` before the image, and
+        after it ``reach`` plus the largest tile's box (a source smaller than its group's side)."""
+        h, w = self.shape[1:]
+        extra = 2 * self.reach + 2 ** int(self.group.max()) + 1
+        return self.reach, h + extra, w + extra
+
+    def _near(self, near, group: int, values, share, kernels) -> None:
+        """Add ``(b·K) ⊛ (S − P)`` of the sources of one size group to the canvas ``near`` (flat, margins of
+        ``reach``), each by a float64 FFT on its own tile."""
+        r1, r2 = blend_radii(2**group)
+        blended = _blended(kernels, r1, r2)
+        r2 = blended.shape[-1] // 2
+        chosen = self.group == group
+        index = torch.cumsum(chosen, 0) - 1  # the sources of the group, numbered 0…
+        n, c, t = int(chosen.sum()), values.shape[-1], 2**group + 1 + 2 * r2  # + 1: the splat's lower-right pixels
+        top, left = self.top[chosen], self.left[chosen]
+        own = chosen[self.owner]
+        k = index[self.owner[own]]
+        tile = values.new_zeros(n * t * t, c)
+        tile.index_add_(0, (k * t + self.rows[own] - top[k] + r2) * t + self.cols[own] - left[k] + r2, values[own])
+        rows, cols, _ = self.splat
+        who = torch.arange(n, device=values.device)
+        tile.index_add_(0, ((who * t + rows[:, chosen] - top + r2) * t + cols[:, chosen] - left + r2).reshape(-1),
+                        -share[:, chosen].reshape(-1, c))
+        spread = fft_convolve(tile.view(n, t, t, c).permute(0, 3, 1, 2), blended)  # (n, C, t, t): all of it
+        pad, hp, wp = self._canvas()
+        span = torch.arange(t, device=values.device) - r2 + pad
+        origin = (self.image[chosen] * hp + top) * wp + left  # each tile's first pixel on the canvas
+        where = origin[:, None, None] + span[None, :, None] * wp + span[None, None, :]
+        near.index_add_(0, where.reshape(-1), spread.permute(0, 2, 3, 1).reshape(-1, c))
