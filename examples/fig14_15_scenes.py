@@ -2,8 +2,10 @@
 
 Each figure has two rows, both with the same spectral PSF and response:
 
-* top — :class:`torchglare.Glare`: the sources are found in the image (pixels whose glare exceeds
-  the threshold of the adapted background) and convolved with the PSF;
+* top — :class:`torchglare.Glare` as the CLI and demo run it: the sources are found in the image
+  (pixels whose glare exceeds the threshold of the adapted background); the compact ones keep their
+  shape and get the whole pattern of a point around them (``sources="points"``), the rest are
+  convolved with the PSF;
 * bottom — the paper's own mode (Sec. 7.3, :func:`torchglare.pipeline.stamp_glare`): the pattern is
   placed around the scene's listed light sources (headlights, street lights, sun glints) on the
   scene without them, then the response is applied.
@@ -39,9 +41,10 @@ QUICK = dict(max_wavelengths=4, max_window=21, max_pupil_size=512)
 def render(scene, caps: dict, width: int) -> torch.Tensor:
     image = scene.image[None].double()
     # the automatic white (the brightest source's fall-off, at most 1 % saturated), the automatic black (dark
-    # scenes shown dark) and the fovea depiction, as the CLI and demo use them; the stamped version reuses both
-    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", ref_black=None, encoding="linear",
-              progress=True, **caps)
+    # scenes shown dark), the fovea depiction and the lights as points, as the CLI and demo use them; the stamped
+    # version reuses the references
+    g = Glare(scene.field_of_view, eye=Eye(scene.pupil_radius), depiction="fovea", sources="points", ref_black=None,
+              encoding="linear", progress=True, **caps)
     with torch.no_grad():
         found, info = g.forward_info(image)
         found, white, black = found[0], info.ref_white, info.ref_black
@@ -56,7 +59,7 @@ def render(scene, caps: dict, width: int) -> torch.Tensor:
 
 def main() -> None:
     args = arguments(__doc__)
-    h, w = (108, 192) if args.quick else (540, 960)
+    h, w = (108, 192) if args.quick else (360, 640)  # rendered at the figure's size: the needles at its pixels
     caps = QUICK if args.quick else CAPS
     for scene, name in ((daytime(h, w, dtype=torch.float64), "fig14_day"), (night_driving(h, w, dtype=torch.float64),
                                                                           "fig15_night")):
