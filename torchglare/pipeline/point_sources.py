@@ -26,7 +26,7 @@ import math
 import torch
 
 from .components import compact_components
-from .convolve import fft_convolve
+from ..optics.czt import next_fast_len
 
 __all__ = ["PointSources", "POINT_SIZE", "blend_radii"]
 
@@ -48,6 +48,23 @@ def _blended(kernels: torch.Tensor, r1: int, r2: int) -> torch.Tensor:
     r = torch.hypot(axis[:, None], axis[None, :])
     t = ((r - r1) / max(r2 - r1, 1)).clamp(0.0, 1.0)
     return core * torch.cos(0.5 * math.pi * t) ** 2
+
+
+def _tile_convolve(tiles: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """``tiles ⊛ kernel`` for tiles whose light lies at least the kernel's radius ``r`` inside their
+    border: the linear convolution fits the tile, so one circular FFT of the tile's size (no padding by
+    the kernel) is exact.
+
+    Shape:
+        ``tiles``: ``(n, C, t, t)``; ``kernel``: ``(C, 2r + 1, 2r + 1)``, ``2r + 1 ≤ t`` → ``(n, C, t, t)``.
+    """
+    t, r = tiles.shape[-1], kernel.shape[-1] // 2
+    size = next_fast_len(t)
+    wrapped = torch.zeros(*kernel.shape[:-2], size, size, dtype=kernel.dtype, device=kernel.device)
+    wrapped[..., : 2 * r + 1, : 2 * r + 1] = kernel
+    wrapped = torch.roll(wrapped, (-r, -r), dims=(-2, -1))  # the kernel's centre on sample 0
+    out = torch.fft.irfft2(torch.fft.rfft2(tiles, s=(size, size)) * torch.fft.rfft2(wrapped), s=(size, size))
+    return out[..., :t, :t]
 
 
 class PointSources:
@@ -149,7 +166,7 @@ class PointSources:
         who = torch.arange(n, device=values.device)
         tile.index_add_(0, ((who * t + rows[:, chosen] - top + r2) * t + cols[:, chosen] - left + r2).reshape(-1),
                         -share[:, chosen].reshape(-1, c))
-        spread = fft_convolve(tile.view(n, t, t, c).permute(0, 3, 1, 2), blended)  # (n, C, t, t): all of it
+        spread = _tile_convolve(tile.view(n, t, t, c).permute(0, 3, 1, 2), blended)  # (n, C, t, t): all of it
         pad, hp, wp = self._canvas()
         span = torch.arange(t, device=values.device) - r2 + pad
         origin = (self.image[chosen] * hp + top) * wp + left  # each tile's first pixel on the canvas
