@@ -10,6 +10,7 @@ from kornia.color import linear_rgb_to_rgb, rgb_to_linear_rgb
 from ..errors import ParameterError, ShapeError
 from ..validation import choice
 from ..colorimetry import lms_to_rgb_matrix
+from ..pipeline.point_sources import POINT_SIZE, PointSources
 from ..pipeline.sources import add_glare, clamp_unit
 from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response, resolve_encoding
 from ..response.colour import mix_channels
@@ -19,6 +20,7 @@ __all__ = ["apply_glare", "source_weight", "check_ldr_input", "desaturate", "GAM
            "LDR_TOLERANCE"]
 
 MODES = ("ldr", "hdr")
+SOURCES = ("points", "pixels")
 GAMUTS = ("keep", "desaturate")
 OUTPUTS = ("display", "hdr")
 RESPONSES = ("linear", "brightness")
@@ -96,6 +98,17 @@ def _luminance_row(like: torch.Tensor) -> torch.Tensor:
 check_choice = choice  # the shared check (torchglare.validation.choice), under the name RandomGlare imports
 
 
+def _points(stim: torch.Tensor, weight: torch.Tensor, sources: str, point_size: int) -> PointSources | None:
+    """The compact highlights (``sources="points"``): components of the source weight, centred on their light."""
+    if sources != "points":
+        return None
+    with torch.no_grad():
+        light = weight.detach() * stim.detach()[:, :2].mean(dim=1, keepdim=True)  # (L + M)/2: Y of grey light
+        if not bool((light > 0).any()):
+            return None
+        return PointSources(light, float(light[light > 0].min()), point_size)
+
+
 def apply_glare(
     image: torch.Tensor,
     kernels: torch.Tensor,
@@ -117,6 +130,8 @@ def apply_glare(
     check_finite: bool = True,
     source_gradient: bool = True,
     gamut: str = "keep",
+    sources: str = "points",
+    point_size: int = POINT_SIZE,
 ) -> torch.Tensor:
     """Add glare to ``image`` with one energy-normalised kernel set per sample (Eq. 13–14 stimulus ⊛ PSF).
 
@@ -173,6 +188,10 @@ def apply_glare(
             :data:`LDR_TOLERANCE` with a ``ValueError`` naming the likely cause; ``False`` skips it.
         source_gradient: let the gradient flow through the LDR source weight (the true derivative).
         gamut: ``"keep"`` or ``"desaturate"`` out-of-gamut glare of ``output="hdr"`` (step 4).
+        sources: ``"points"`` (default): each compact highlight (at most ``point_size`` pixels on a side)
+            keeps its shape and gets the whole pattern of a point carrying its light around it
+            (:mod:`torchglare.pipeline.point_sources`: a starburst, not the needles averaged over the
+            highlight's width); ``"pixels"``: every source pixel convolved.
 
     Raises:
         ValueError: a bad setting, an integer image, NaN/inf values, or LDR values out of range.
@@ -186,6 +205,7 @@ def apply_glare(
     check_choice(response, "response", RESPONSES)
     check_choice(encoding, "encoding", ENCODINGS)
     check_choice(gamut, "gamut", GAMUTS)
+    check_choice(sources, "sources", SOURCES)
     if not isinstance(image, torch.Tensor) or image.ndim != 4 or image.shape[1] != 3:
         shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
         raise ShapeError(f"image must have shape (B, 3, H, W), got {shape}")
@@ -214,7 +234,7 @@ def apply_glare(
             w = (cd.amax(dim=-3, keepdim=True) >= threshold * white).to(work)
     stim = mix_channels(to_stim, cd)
     glared = add_glare(stim, kernels[..., :channels, :, :], w, gain=_per_sample(source_gain, x, "source_gain"),
-                       far_round_off=False)
+                       far_round_off=False, points=_points(stim, w, sources, point_size))
 
     if output == "hdr":
         rgb = mix_channels(to_rgb, glared[:, :3])

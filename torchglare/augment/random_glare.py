@@ -15,7 +15,8 @@ from ..colorimetry import lms_to_rgb_matrix
 from ..eye.pupil import MAX_PUPIL_RADIUS, MIN_PUPIL_RADIUS
 from ..response import DEFAULT_ENCODING, ENCODINGS
 from ..response.stimulus import stimulus_matrix
-from .apply import GAMUTS, MODES, OUTPUTS, RESPONSES, apply_glare, check_choice, check_ldr_input
+from ..pipeline.point_sources import POINT_SIZE
+from .apply import GAMUTS, MODES, OUTPUTS, RESPONSES, SOURCES, apply_glare, check_choice, check_ldr_input
 from .bank import PSFBank
 from .generator import GlareGenerator, parameter_range
 
@@ -88,6 +89,9 @@ class RandomGlare(IntensityAugmentationBase2D):
         gamut: ``output="hdr"`` only: ``"keep"`` returns the negative RGB values of out-of-gamut glare
             (saturated sources: the L, M, S kernels differ); ``"desaturate"`` maps them into the
             gamut, keeping each pixel's luminance (:func:`~torchglare.augment.apply.desaturate`).
+        sources, point_size: ``"points"`` (default): each compact highlight (at most ``point_size``
+            pixels on a side) gets the whole pattern of a point carrying its light, a starburst;
+            ``"pixels"``: every source pixel convolved (see :func:`~torchglare.augment.apply_glare`).
 
     Shape:
         - Input: ``(B, 3, H, W)`` or ``(3, H, W)``.
@@ -126,6 +130,8 @@ class RandomGlare(IntensityAugmentationBase2D):
         keepdim: bool = False,
         check_finite: bool = True,
         gamut: str = "keep",
+        sources: str = "points",
+        point_size: int = POINT_SIZE,
     ) -> None:
         super().__init__(p=p, same_on_batch=same_on_batch, keepdim=keepdim)
         self.bank = PSFBank() if bank is None else bank
@@ -144,6 +150,10 @@ class RandomGlare(IntensityAugmentationBase2D):
             raise ParameterError(f"check_finite must be True or False, got {check_finite!r}")
         self.check_finite = check_finite
         self.gamut = check_choice(gamut, "gamut", GAMUTS)
+        self.sources = check_choice(sources, "sources", SOURCES)
+        if isinstance(point_size, bool) or not isinstance(point_size, int) or point_size < 1:
+            raise ParameterError(f"point_size must be a positive number of pixels, got {point_size!r}")
+        self.point_size = point_size
 
         radii = parameter_range(pupil_radius, "pupil_radius", low=0.0)
         fractions = parameter_range(area_fraction, "area_fraction", low=0.0, high=1.0)
@@ -218,6 +228,7 @@ class RandomGlare(IntensityAugmentationBase2D):
         out = apply_glare(x, kernels, mode=self.mode, output=self.output, response=self.response, encoding=self.encoding,
                           exposure=self.exposure, rod_saturation=self.rod_saturation,
                           matrices=(self.rgb_to_stimulus, self.lms_to_rgb), check_finite=False, gamut=self.gamut,
+                          sources=self.sources, point_size=self.point_size,
                           **values)
         if selected is None:
             return out

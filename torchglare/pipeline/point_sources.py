@@ -56,7 +56,8 @@ def _tile_convolve(tiles: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     the kernel) is exact.
 
     Shape:
-        ``tiles``: ``(n, C, t, t)``; ``kernel``: ``(C, 2r + 1, 2r + 1)``, ``2r + 1 ≤ t`` → ``(n, C, t, t)``.
+        ``tiles``: ``(n, C, t, t)``; ``kernel``: ``(C, 2r + 1, 2r + 1)`` or per tile ``(n, C, 2r + 1, 2r + 1)``,
+        ``2r + 1 ≤ t`` → ``(n, C, t, t)``.
     """
     t, r = tiles.shape[-1], kernel.shape[-1] // 2
     size = next_fast_len(t)
@@ -119,8 +120,8 @@ class PointSources:
         Without compact sources: ``(sources, None, None)``.
 
         Shape:
-            ``sources``: ``(B, C, H, W)``; ``kernels``: ``(C, M, M)`` (its central ``(2·reach + 1)²``
-            samples are used); outputs ``(B, C, H, W)``.
+            ``sources``: ``(B, C, H, W)``; ``kernels``: ``(C, M, M)`` or per image ``(B, C, M, M)`` (their
+            central ``(2·reach + 1)²`` samples are used); outputs ``(B, C, H, W)``.
         """
         if self.count == 0:
             return sources, None, None
@@ -155,6 +156,8 @@ class PointSources:
         blended = _blended(kernels, r1, r2)
         r2 = blended.shape[-1] // 2
         chosen = self.group == group
+        if blended.ndim == 4:  # per-image kernels: each tile its image's
+            blended = blended[self.image[chosen]]
         index = torch.cumsum(chosen, 0) - 1  # the sources of the group, numbered 0…
         n, c, t = int(chosen.sum()), values.shape[-1], 2**group + 1 + 2 * r2  # + 1: the splat's lower-right pixels
         top, left = self.top[chosen], self.left[chosen]
