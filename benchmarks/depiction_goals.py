@@ -90,7 +90,8 @@ def random_glare(repeats: int) -> tuple[list[dict], dict]:
     old = PSFBank(kernel_size=65, taper=0.5).build()
     batch = torch.rand(8, 3, 512, 512) * 0.3
     batch[..., 100:105, 100:105] = 1.0
-    augs = {"default bank (161² kernels)": RandomGlare(bank, p=1.0), "previous bank (65² kernels)": RandomGlare(old, p=1.0)}
+    augs = {"default bank (161² kernels, sources as points)": RandomGlare(bank, p=1.0),
+            "previous bank (65² kernels, sources as pixels)": RandomGlare(old, p=1.0, sources="pixels")}
     times = {k: [] for k in augs}
     for k, a in augs.items():
         a(batch)
