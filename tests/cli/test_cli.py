@@ -47,7 +47,7 @@ def test_demo_quick_writes_its_files_and_exits_0(demo):
     text = proc.stdout
     for needle in ("adaptation luminance", "pupil radius 3.00 mm", "pupil radius 1.00 mm", "sources:", "plan: window",
                    "wavelengths", "photoreceptors", "capped:", "time: scene", "psf", "convolve", "response",
-                   "PSF computed and cached"):
+                   "PSF computed and cached", "sources as points:", "compact light(s)"):
         assert needle in text, needle
     assert any(f.suffix == ".pt" for f in (base / "cache").iterdir())  # the PSFs are on disk
 
@@ -71,6 +71,15 @@ def test_render_an_exr(demo, tmp_path, monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "pupil radius 3.00 mm" in text and "reference white 5 cd/m² (given)" in text
     assert png.stat().st_size > 1000 and read_exr(exr).shape == (3, 108, 192)
+    assert "sources as points:" in text  # the CLI's default
+    plain = tmp_path / "plain.exr"
+    assert main(["render", str(src), str(tmp_path / "plain.png"), "--fov", "40", "--night", "--max-wavelengths", "3",
+                 "--max-window", "15", "--max-pupil-size", "512", "--ref-white", "5", "--exr", str(plain),
+                 "--sources", "pixels"]) == 0
+    assert "sources as points" not in capsys.readouterr().out
+    a, b = read_exr(exr).double(), read_exr(plain).double()
+    assert not torch.equal(a, b)  # the headlights' glare is drawn differently...
+    assert torch.allclose(a.sum((-2, -1)), b.sum((-2, -1)), rtol=2e-3)  # ...with the same light
 
 
 def test_render_quiet_with_an_adapted_eye_and_exposure(tmp_path, monkeypatch, capsys):
