@@ -20,6 +20,30 @@ SETTINGS = {"fov": 4.0, "pupil_radius": 2e-3, "max_wavelengths": 3, "max_window"
             "ref_white": 20.0}
 
 
+# a warm lamp (spectrum A) on a dark grey background: its glare annulus is clearly orange, so a
+# channel swap, a transposed LMS → RGB matrix or a tint of the preview shows in its mean colour
+WARM_SETTINGS = {**SETTINGS, "spectrum": "A", "ref_white": 50.0, "encoding": "srgb"}
+WARM_CENTRE = (24, 32)
+WARM_ANNULUS = (6.0, 12.0)  # pixels from the lamp's centre: glare, none of it saturated
+
+
+def warm_image() -> torch.Tensor:
+    """A 3×3 warm lamp (linear RGB 1 : 0.62 : 0.3, 2e4 cd/m² red) at :data:`WARM_CENTRE` on 0.02 cd/m² grey, ``(3, 48, 64)``."""
+    img = torch.full((3, 48, 64), 0.02, dtype=torch.float64)
+    cy, cx = WARM_CENTRE
+    img[:, cy - 1:cy + 2, cx - 1:cx + 2] = torch.tensor([1.0, 0.62, 0.3], dtype=torch.float64)[:, None, None] * 2e4
+    return img
+
+
+def annulus_mean(rgb, centre, radii):
+    """Per-channel mean of ``rgb (H, W, C)`` (numpy) over the pixels whose distance from ``centre`` lies in ``radii``."""
+    import numpy as np
+
+    y, x = np.mgrid[0:rgb.shape[0], 0:rgb.shape[1]]
+    r = np.hypot(y - centre[0], x - centre[1])
+    return rgb[(r >= radii[0]) & (r < radii[1])].mean(0)
+
+
 def tiny_image() -> torch.Tensor:
     """A dim mesopic background with a brighter patch and two point sources, ``(3, 48, 64)`` cd/m²."""
     g = torch.Generator().manual_seed(1)
@@ -34,6 +58,39 @@ def tiny_image() -> torch.Tensor:
 def tiny_exr(tmp_path_factory):
     path = tmp_path_factory.mktemp("viewer") / "tiny.exr"
     write_exr(path, tiny_image().float(), pixel_type="float")
+    return path
+
+
+@pytest.fixture(scope="session")
+def warm_exr(tmp_path_factory):
+    path = tmp_path_factory.mktemp("viewer-warm") / "warm.exr"
+    write_exr(path, warm_image().float(), pixel_type="float")
+    return path
+
+
+@pytest.fixture
+def warm_viewer(warm_exr, psf_cache):
+    """``(url, state)`` of a server showing the warm lamp (read back from its EXR file) at :data:`WARM_SETTINGS`."""
+    yield from serving(warm_exr, WARM_SETTINGS, psf_cache)
+
+
+def serving(exr, settings: dict, cache):
+    """Yield ``(url, state)`` of a server showing ``exr`` (as read back) at ``settings``; then stop it."""
+    from torchglare.io import read_exr
+
+    state = ViewerState(read_exr(exr).to(torch.float64), str(exr), dict(settings), cache=cache)
+    server, url = start(state)
+    yield url, state
+    server.shutdown()
+    server.server_close()
+
+
+def render_settings(state, tmp_path):
+    """The viewer's settings as a file for ``torchglare render --settings`` (what the page exports)."""
+    import json
+
+    path = tmp_path / "settings.json"
+    path.write_text(json.dumps(state.settings()))
     return path
 
 
@@ -53,13 +110,7 @@ def psf_cache(tmp_path_factory):
 @pytest.fixture
 def viewer(tiny_exr, psf_cache):
     """``(url, state)`` of a server showing the tiny image (as read back from its EXR file)."""
-    from torchglare.io import read_exr
-
-    state = ViewerState(read_exr(tiny_exr).to(torch.float64), str(tiny_exr), dict(SETTINGS), cache=psf_cache)
-    server, url = start(state)
-    yield url, state
-    server.shutdown()
-    server.server_close()
+    yield from serving(tiny_exr, SETTINGS, psf_cache)
 
 
 @pytest.fixture(scope="session")

@@ -103,6 +103,35 @@ def test_settings_round_trip_through_render(page, viewer, tmp_path, tiny_exr):
     assert set(RESPONSE_SETTINGS) <= set(saved)
 
 
+def read_png(path) -> np.ndarray:
+    """``(H, W, 3)`` in [0, 1] of an 8-bit PNG (Pillow, which matplotlib brings)."""
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"), dtype=np.float64) / 255
+
+
+def test_page_shows_renders_colour_of_a_warm_lamp(browser_context, warm_viewer, warm_exr, tmp_path):
+    """The page's glare around a warm lamp (spectrum A) has ``torchglare render``'s colour at the same
+    settings: per channel, the mean over the glare annulus within 2/255 (each of the two is rounded
+    to 8 bits, ±0.5/255, and the shader's float32 stays within 1/255 of the library per pixel), and
+    the hue is not turned (red > green > blue in both, as the lamp is). Catches what the data path
+    from the server to the canvas could do to colour: channel order, matrix, texture upload."""
+    from .conftest import WARM_ANNULUS, WARM_CENTRE, annulus_mean, open_page, render_settings
+
+    url, state = warm_viewer
+    page = open_page(browser_context, url)
+    got = pixels(page)[..., :3].astype(np.float64) / 255
+    page.close()
+    out = tmp_path / "render.png"
+    assert main(["render", str(warm_exr), str(out), "--settings", str(render_settings(state, tmp_path)), "--no-cache",
+                 "--quiet"]) == 0
+    want = read_png(out)
+    g, w = annulus_mean(got, WARM_CENTRE, WARM_ANNULUS), annulus_mean(want, WARM_CENTRE, WARM_ANNULUS)
+    assert np.abs(g - w).max() <= 2 / 255, f"page {g * 255} vs render {w * 255} (/255)"
+    assert w[0] - w[2] > 10 / 255 and (np.diff(g) < 0).all() and (np.diff(w) < 0).all(), (g * 255, w * 255)
+    assert np.abs(got - want).max() <= 1.5 / 255  # and pixel by pixel
+
+
 def library_error(tmp_path, name: str, data: bytes) -> str:
     """The one-line message of :func:`torchglare.io.read_exr` for ``data`` in a file called ``name``."""
     from torchglare.io import read_exr
@@ -154,21 +183,30 @@ def test_click_a_source(page, viewer):
     assert page.eval_on_selector_all("#source img", "imgs => imgs.length") == 2
 
 
+HEADLIGHTS = (74.5, 87.5)  # (row, column) between the oncoming headlights of the 240×135 night scene, seed 0
+
+
 def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
     """The README's picture: the night scene, small and coarse (taken by every run into a temporary
-    folder; ``TORCHGLARE_UPDATE_DOCS=1`` writes docs/viewer.png, to commit when it changes)."""
+    folder; ``TORCHGLARE_UPDATE_DOCS=1`` writes docs/viewer.png, to commit when it changes).
+
+    The pupil grid is capped at 2048 samples, not fewer: at 1024 the particles' halos fold back into
+    the window at 2e3 JND (the plan's bound), and since the transform's field of view grows with the
+    wavelength the short wavelengths fold back most: the glare came out teal (red 0.26, blue 0.35 of
+    r+g+b around the headlights; 0.35 and 0.32 with 2048 or 4096 samples, as render's own plan)."""
+    import math
     import os
 
     import torchglare.scenes as scenes
     from torchglare.viewer import ViewerState
 
-    from .conftest import start
+    from .conftest import annulus_mean, start
 
     scene = scenes.SCENES["night"](135, 240, seed=0, dtype=torch.float64)
-    import math
-
+    near = (scene.positions.flip(1) - torch.tensor(HEADLIGHTS, dtype=torch.float64)).norm(dim=1)
+    assert int((near < 8).sum()) >= 2, "the headlights moved: update HEADLIGHTS"
     state = ViewerState(scene.image, "scene:night", {"fov": math.degrees(scene.field_of_view), "pupil_radius": scene.pupil_radius,
-                                                     "max_wavelengths": 16, "max_window": 41, "max_pupil_size": 1024},
+                                                     "max_wavelengths": 16, "max_window": 41, "max_pupil_size": 2048},
                         cache=psf_cache)
     server, url = start(state)
     try:
@@ -186,3 +224,5 @@ def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
         server.shutdown()
         server.server_close()
     assert target.stat().st_size > 10_000
+    r, g, b = annulus_mean(img[..., :3].astype(np.float64), HEADLIGHTS, (9.0, 20.0)) / 255
+    assert r / (r + g + b) > b / (r + g + b) and g < 1.05 * r, f"the headlights' glare is tinted: RGB {r:.3f} {g:.3f} {b:.3f}"

@@ -191,3 +191,53 @@ def test_depiction_and_particle_radius_reach_the_glare():
     args = argparse.Namespace(night=False, day=False)
     apply_settings(args, {"depiction": "physical", "particle_radius": 5e-6, "pupil_radius": 2e-3})
     assert args.depiction == "physical" and args.particle_radius == 5e-6
+
+
+def test_the_pages_data_is_renders_stimulus_in_l_m_s_rod_order(warm_viewer, warm_exr, tmp_path):
+    """What the page gets (``/api/stimulus`` and ``/api/constants``' matrix, combined as viewer.js
+    and response.frag combine them) is ``torchglare render``'s HDR with glare at the same settings,
+    for a warm lamp whose channels differ: a swapped channel, a flipped row order or a transposed
+    matrix would change the colour."""
+    from torchglare.cli import main
+    from torchglare.io import read_exr
+
+    from .conftest import WARM_ANNULUS, WARM_CENTRE, annulus_mean, render_settings
+
+    url, state = warm_viewer
+    status, body = request(url, "GET", "/api/stimulus")
+    assert status == 200
+    texture = np.frombuffer(body, dtype=np.float32).reshape(48, 64, 4).astype(np.float64)
+    matrix = np.array(json.loads(request(url, "GET", "/api/constants")[1])["lms_to_rgb"])  # rows are R, G, B
+    page_hdr = texture[..., :3] @ matrix.T
+    out = tmp_path / "render.exr"
+    assert main(["render", str(warm_exr), str(tmp_path / "render.png"), "--settings", str(render_settings(state, tmp_path)),
+                 "--exr", str(out), "--no-cache", "--quiet"]) == 0
+    want = read_exr(out).permute(1, 2, 0).numpy().astype(np.float64)
+    np.testing.assert_allclose(page_hdr, want, rtol=1e-4, atol=1e-6 * np.abs(want).max())
+    r, g, b = annulus_mean(page_hdr, WARM_CENTRE, WARM_ANNULUS)
+    assert r > 1.3 * g > 1.3 * b > 0, (r, g, b)  # the lamp's glare is warm (the lamp is 1 : 0.62 : 0.3)
+
+
+def test_the_pages_channels_are_l_m_s_rod_of_the_image():
+    """Without a source (no glare) the texture is the image's own stimulus: L, M, S from the
+    colorimetry's RGB → LMS matrix and then the scotopic luminance, per pixel, rows from the top."""
+    from torchglare.colorimetry import rgb_to_lms_matrix, rgb_to_scotopic_weights
+
+    from .conftest import start
+
+    img = torch.zeros(3, 4, 5, dtype=torch.float64)
+    img[:, :2] = torch.tensor([0.08, 0.03, 0.01], dtype=torch.float64)[:, None, None]  # top: orange
+    img[:, 2:] = torch.tensor([0.01, 0.03, 0.09], dtype=torch.float64)[:, None, None]  # bottom: blue
+    state = ViewerState(img, "two colours", {"fov": 4.0, "pupil_radius": 2e-3, "ref_white": 1.0}, cache=False)
+    server, url = start(state)
+    try:
+        status, body = request(url, "GET", "/api/stimulus")
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert status == 200 and state.stimulus().info.source_pixels == 0
+    texture = np.frombuffer(body, dtype=np.float32).reshape(4, 5, 4)
+    rgb = img.permute(1, 2, 0).numpy()
+    np.testing.assert_allclose(texture[..., :3], rgb @ rgb_to_lms_matrix().T, rtol=1e-6)
+    np.testing.assert_allclose(texture[..., 3], rgb @ rgb_to_scotopic_weights(), rtol=1e-6)
+    assert texture[3, 0, 3] / texture[3, 0, 0] > 2 * texture[0, 0, 3] / texture[0, 0, 0]  # rods favour the blue, L the orange
