@@ -190,10 +190,12 @@ def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
     """The README's picture: the night scene, small and coarse (taken by every run into a temporary
     folder; ``TORCHGLARE_UPDATE_DOCS=1`` writes docs/viewer.png, to commit when it changes).
 
-    The pupil grid is capped at 2048 samples, not fewer: at 1024 the particles' halos fold back into
+    The pupil grid is capped at 4096 samples, not fewer: at 1024 the particles' halos fold back into
     the window at 2e3 JND (the plan's bound), and since the transform's field of view grows with the
     wavelength the short wavelengths fold back most: the glare came out teal (red 0.26, blue 0.35 of
-    r+g+b around the headlights; 0.35 and 0.32 with 2048 or 4096 samples, as render's own plan)."""
+    r+g+b 9–20 px from the headlights, green/red 1.53). At 2048 (2.5e2 JND) the far halo, 20–40 px
+    out, is still greenish (green/red 1.06); at 4096 (31 JND) both rings are neutral-warm (red 0.35,
+    blue 0.32, green/red 0.96), as in render's own output."""
     import math
     import os
 
@@ -206,8 +208,9 @@ def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
     near = (scene.positions.flip(1) - torch.tensor(HEADLIGHTS, dtype=torch.float64)).norm(dim=1)
     assert int((near < 8).sum()) >= 2, "the headlights moved: update HEADLIGHTS"
     state = ViewerState(scene.image, "scene:night", {"fov": math.degrees(scene.field_of_view), "pupil_radius": scene.pupil_radius,
-                                                     "max_wavelengths": 16, "max_window": 41, "max_pupil_size": 2048},
+                                                     "max_wavelengths": 16, "max_window": 41, "max_pupil_size": 4096},
                         cache=psf_cache)
+    state.stimulus()  # before the page asks for it (tens of seconds on 2 cores: more than the page's wait)
     server, url = start(state)
     try:
         page = open_page(browser_context, url)
@@ -224,5 +227,29 @@ def test_screenshot_for_the_readme(browser_context, psf_cache, tmp_path):
         server.shutdown()
         server.server_close()
     assert target.stat().st_size > 10_000
-    r, g, b = annulus_mean(img[..., :3].astype(np.float64), HEADLIGHTS, (9.0, 20.0)) / 255
-    assert r / (r + g + b) > b / (r + g + b) and g < 1.05 * r, f"the headlights' glare is tinted: RGB {r:.3f} {g:.3f} {b:.3f}"
+    for ring in ((9.0, 20.0), (20.0, 40.0)):
+        r, g, b = annulus_mean(img[..., :3].astype(np.float64), HEADLIGHTS, ring) / 255
+        assert g < r and b < r, f"the headlights' glare {ring} px out is tinted: RGB {r:.3f} {g:.3f} {b:.3f}"
+
+
+def test_status_says_when_the_pupil_grid_folds_halos_back(browser_context, warm_viewer):
+    """The warm lamp at a 256-sample pupil grid: the plan's bound on the folded-back halos is far above
+    1 JND and the status line says so; the max pupil size control recomputes, and at 1024 samples
+    (below 1 JND) the warning goes."""
+    from .conftest import open_page
+
+    url, state = warm_viewer
+    page = open_page(browser_context, url)
+    bound = state.stimulus().info.plan.bounds["pupil_aliasing"]
+    import re
+
+    said = re.search(r"fold back at (\S+) JND", page.inner_text("#status"))
+    assert bound > 1 and said and float(said.group(1)) == pytest.approx(bound, rel=0.05), page.inner_text("#status")
+    assert page.input_value("#max_pupil_size") == "256"
+    page.fill("#max_pupil_size", "1024")
+    page.dispatch_event("#max_pupil_size", "change")
+    page.wait_for_function("document.body.dataset.ready === '1' && document.getElementById('busy').textContent === '' && "
+                           "!document.getElementById('status').textContent.includes('fold back')", timeout=60000)
+    assert state.settings()["max_pupil_size"] == 1024 and state.stimulus().info.plan.bounds["pupil_aliasing"] < 1
+    assert page.inner_text("#error") == ""
+    page.close()

@@ -65,6 +65,11 @@ def test_assets_and_api(viewer):
     got = np.frombuffer(body, dtype=np.float32).reshape(48, 64, 4)
     np.testing.assert_array_equal(got[..., :3], st.lms.permute(1, 2, 0).float().numpy())
     np.testing.assert_array_equal(got[..., 3], st.rod[0].float().numpy())
+    c = http.client.HTTPConnection(*url.split("//")[1].rstrip("/").split(":"), timeout=60)
+    c.request("GET", "/api/stimulus")
+    aliasing = c.getresponse().getheader("X-Pupil-Aliasing")
+    c.close()
+    assert float(aliasing) == pytest.approx(st.info.plan.bounds["pupil_aliasing"], rel=1e-2) and float(aliasing) > 0
 
 
 def test_bad_requests_get_one_line_and_the_server_goes_on(viewer):

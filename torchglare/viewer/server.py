@@ -8,7 +8,9 @@ Routes (nothing else is served; a path outside them is 404):
 * ``GET /api/state``: the current settings (render's options; ``render --settings`` reads it);
   ``POST /api/state`` with a JSON object changes settings (a scene setting recomputes);
 * ``GET /api/progress``: whether a stimulus is being computed, and the library's tqdm bars;
-* ``GET /api/stimulus``: the stimulus, float32 ``(H, W, 4)`` L, M, S, rod (``X-Width``, ``X-Height``);
+* ``GET /api/stimulus``: the stimulus, float32 ``(H, W, 4)`` L, M, S, rod (``X-Width``, ``X-Height``;
+  ``X-Pupil-Aliasing``: the plan's bound on the particle halos folded back by the pupil grid, JND,
+  empty without a plan — a capped grid that folds back visibly tints the glare blue-green);
 * ``GET /api/export.png`` / ``GET /api/export.exr``: the view (``write_png``) and the HDR with glare
   (``write_exr``);
 * ``POST /api/upload``: an EXR file as the body; a damaged file is a 400 with the library's
@@ -138,7 +140,10 @@ class _Handler(BaseHTTPRequestHandler):
                 with state.lock:
                     data = state.texture()
                     h, w = state.image.shape[-2:]
-                return self._send(200, data, "application/octet-stream", {"X-Width": str(w), "X-Height": str(h)})
+                    plan = state.stimulus().info.plan
+                aliasing = "" if plan is None else f"{plan.bounds.get('pupil_aliasing', float('nan')):.3g}"
+                return self._send(200, data, "application/octet-stream",
+                                  {"X-Width": str(w), "X-Height": str(h), "X-Pupil-Aliasing": aliasing})
             if method == "GET" and path in ("/api/export.png", "/api/export.exr"):
                 return self._export(path.rsplit(".", 1)[1])
             if method == "POST" and path == "/api/upload":

@@ -4,12 +4,12 @@
   const RESPONSE = ["ref_white", "ref_black", "k_cone", "k_rod", "rod_saturation", "background", "encoding"];
   const SCENE = ["exposure", "fov", "pupil_radius", "particle_density", "particle_seed", "particle_radius", "depiction",
                  "method", "spectrum",
-                 "max_wavelengths", "max_window"];
-  const INTEGERS = new Set(["particle_seed", "max_wavelengths", "max_window"]);
+                 "max_wavelengths", "max_window", "max_pupil_size"];
+  const INTEGERS = new Set(["particle_seed", "max_wavelengths", "max_window", "max_pupil_size"]);
   const OPTIONAL = new Set(["pupil_radius", "particle_density", "particle_radius", "max_wavelengths", "max_window"]);
   const $ = (id) => document.getElementById(id);
   const canvas = $("view");
-  let gl, program, texture, width = 0, height = 0, state = {}, constants = null, posting = Promise.resolve();
+  let gl, program, texture, width = 0, height = 0, aliasing = NaN, state = {}, constants = null, posting = Promise.resolve();
 
   function showError(message) { $("error").textContent = message || ""; }
   function setReady(ready) { document.body.dataset.ready = ready ? "1" : "0"; $("busy").textContent = ready ? "" : "computing…"; }
@@ -73,6 +73,7 @@
     const reply = await request("/api/stimulus");
     width = +reply.headers.get("X-Width");
     height = +reply.headers.get("X-Height");
+    aliasing = parseFloat(reply.headers.get("X-Pupil-Aliasing") || "NaN");
     const data = new Float32Array(await reply.arrayBuffer());
     upload(data, width, height);
   }
@@ -110,7 +111,9 @@
       const v = state[name];
       $(name).value = v === null || v === undefined ? "" : v;
     }
-    $("status").textContent = `${state.source}: ${width}×${height}`;
+    // the plan's bound on the particle halos folded back by a capped pupil grid (they tint the glare blue-green)
+    const folded = aliasing > 1 ? ` · particle halos fold back at ${aliasing.toPrecision(2)} JND (raise max pupil size)` : "";
+    $("status").textContent = `${state.source}: ${width}×${height}${folded}`;
   }
 
   function post(values) {  // in order; the promise says whether the stimulus changed
