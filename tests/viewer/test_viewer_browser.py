@@ -1,8 +1,10 @@
 """The viewer in a real headless browser (Debian's Chromium, software WebGL2): the page loads and
-draws, the controls redraw, the shader's pixels equal GlareResponse's, the settings JSON round-trips
-through ``torchglare render --settings``, and a damaged upload is reported while the server goes on."""
+draws, the controls redraw, the shader's pixels equal GlareResponse's, a warm lamp's glare has
+``torchglare render``'s colour, the settings JSON round-trips through ``torchglare render --settings``,
+a folding pupil grid is reported, and a damaged upload is reported while the server goes on."""
 
 import json
+import re
 import urllib.request
 from pathlib import Path
 
@@ -241,8 +243,6 @@ def test_status_says_when_the_pupil_grid_folds_halos_back(browser_context, warm_
     url, state = warm_viewer
     page = open_page(browser_context, url)
     bound = state.stimulus().info.plan.bounds["pupil_aliasing"]
-    import re
-
     said = re.search(r"fold back at (\S+) JND", page.inner_text("#status"))
     assert bound > 1 and said and float(said.group(1)) == pytest.approx(bound, rel=0.05), page.inner_text("#status")
     assert page.input_value("#max_pupil_size") == "256"
