@@ -246,3 +246,23 @@ def test_the_pages_channels_are_l_m_s_rod_of_the_image():
     np.testing.assert_allclose(texture[..., :3], rgb @ rgb_to_lms_matrix().T, rtol=1e-6)
     np.testing.assert_allclose(texture[..., 3], rgb @ rgb_to_scotopic_weights(), rtol=1e-6)
     assert texture[3, 0, 3] / texture[3, 0, 0] > 2 * texture[0, 0, 3] / texture[0, 0, 0]  # rods favour the blue, L the orange
+
+
+def test_sources_setting_reaches_the_glare_as_render_builds_it():
+    """The lights-as-points setting: the viewer's default is the CLI's, a settings file carries it to render."""
+    import argparse
+
+    from torchglare.cli import _parser
+    from torchglare.viewer.state import apply_settings
+
+    assert ViewerState(tiny_image(), "tiny", cache=False).glare().sources == "points"
+    parsed = _parser("render").parse_args(["render", "a.exr", "b.png", "--fov", "40"])
+    assert (parsed.sources, parsed.point_size) == ("points", 64)  # the viewer's defaults are render's
+    g = ViewerState(tiny_image(), "tiny", {"sources": "pixels", "point_size": 9}, cache=False).glare()
+    assert (g.sources, g.point_size) == ("pixels", 9)
+    for bad, words in (({"sources": "blobs"}, "sources"), ({"point_size": 0}, "point_size")):
+        with pytest.raises(ParameterError, match=words):
+            check_settings(bad)
+    args = argparse.Namespace(night=False, day=False)
+    apply_settings(args, {"sources": "pixels", "point_size": 9})
+    assert (args.sources, args.point_size) == ("pixels", 9)

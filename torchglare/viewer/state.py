@@ -27,15 +27,15 @@ RESPONSE_SETTINGS = {"ref_white": 100.0, "ref_black": 0.0, "k_cone": 1.0, "k_rod
                      "background": 0.0, "encoding": DEFAULT_ENCODING}
 """Settings the shader evaluates (no recomputation), with their defaults."""
 SCENE_SETTINGS = {"fov": 40.0, "exposure": 1.0, "pupil_radius": None, "particle_density": None, "particle_seed": 0,
-                  "particle_radius": None, "depiction": "fovea",
+                  "particle_radius": None, "depiction": "fovea", "sources": "points", "point_size": 64,
                   "method": "ochoa", "spectrum": "D65", "max_wavelengths": None, "max_window": None,
                   "max_pupil_size": 8192, "precision": "float64"}
 """Settings that need a new stimulus (``pupil_radius`` None: adapted to the image), with defaults."""
 INFO_KEYS = ("source",)  # said in the JSON, not a setting
 _POSITIVE = ("fov", "exposure", "ref_white", "k_cone", "k_rod", "rod_saturation", "pupil_radius", "particle_radius")
-_COUNTS = ("max_wavelengths", "max_window", "max_pupil_size")
+_COUNTS = ("max_wavelengths", "max_window", "max_pupil_size", "point_size")
 _CHOICES = {"method": ("ochoa", "rs", "fresnel"), "precision": ("float32", "float64"), "encoding": ("auto", "linear", "srgb"),
-            "depiction": ("fovea", "physical")}
+            "depiction": ("fovea", "physical"), "sources": ("points", "pixels")}
 
 
 def check_settings(values: dict) -> dict:
@@ -222,7 +222,8 @@ class ViewerState:
                      method=s["method"], ref_black=s["ref_black"], ref_white=s["ref_white"],
                      k_cone=s["k_cone"], k_rod=s["k_rod"], rod_saturation=s["rod_saturation"],
                      encoding=s["encoding"], max_wavelengths=s["max_wavelengths"], max_window=s["max_window"],
-                     max_pupil_size=s["max_pupil_size"], depiction=s["depiction"], cache=self.cache, progress=True)
+                     max_pupil_size=s["max_pupil_size"], depiction=s["depiction"], sources=s["sources"],
+                     point_size=int(s["point_size"]), cache=self.cache, progress=True)
 
     def stimulus(self) -> Stimulus:
         """The stimulus of the current scene settings (computed once per setting)."""

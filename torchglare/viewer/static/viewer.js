@@ -3,9 +3,9 @@
 (() => {
   const RESPONSE = ["ref_white", "ref_black", "k_cone", "k_rod", "rod_saturation", "background", "encoding"];
   const SCENE = ["exposure", "fov", "pupil_radius", "particle_density", "particle_seed", "particle_radius", "depiction",
-                 "method", "spectrum",
+                 "sources", "point_size", "method", "spectrum",
                  "max_wavelengths", "max_window", "max_pupil_size"];
-  const INTEGERS = new Set(["particle_seed", "max_wavelengths", "max_window", "max_pupil_size"]);
+  const INTEGERS = new Set(["particle_seed", "max_wavelengths", "max_window", "max_pupil_size", "point_size"]);
   const OPTIONAL = new Set(["pupil_radius", "particle_density", "particle_radius", "max_wavelengths", "max_window"]);
   const $ = (id) => document.getElementById(id);
   const canvas = $("view");
