@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
-from .convolve import KernelSpectrum
+from .convolve import KernelSpectrum, inverse_on_image, padded_buffer, wrapped_spectrum
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
 
@@ -71,8 +71,8 @@ class NearField:
         core = near[..., cy - r : cy + r + 1, cx - r : cx + r + 1]
         ring = near.clone()
         ring[..., cy - r : cy + r + 1, cx - r : cx + r + 1] = 0
-        self.ring = torch.fft.rfft2(ring[..., cy - self.full.ry : cy + self.full.ry + 1,
-                                         cx - self.full.rx : cx + self.full.rx + 1].to(dtype), s=self.full.padded)
+        self.ring = wrapped_spectrum(ring[..., cy - self.full.ry : cy + self.full.ry + 1,
+                                          cx - self.full.rx : cx + self.full.rx + 1].to(dtype), self.full.padded)
         self.tile = 2 * r
         self.tile_fft = next_fast_len(self.tile + 2 * r)
         self.core = torch.fft.rfft2(core, s=(self.tile_fft, self.tile_fft))
@@ -89,38 +89,50 @@ class NearField:
         if self.full64 is not None:
             return self.full64(sources.to(torch.float64)).to(sources.dtype)
         level = bright_level(sources) if level is None else level
-        dim = torch.minimum(sources, level)
-        bright = sources - dim
-        tiles = self._tiles(bright)
+        parts = self._parts(sources, level)
+        tiles = self._tiles(parts[1])
         if tiles.shape[0] * self.tile_fft**2 > MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
             self.full64 = KernelSpectrum(self._near64, self.height, self.width)
             return self.full64(sources.to(torch.float64)).to(sources.dtype)
-        return self.split(sources, level, tiles, (dim, bright))
+        return self.split(sources, level, tiles, parts)
+
+    def _parts(self, sources: torch.Tensor, level: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(S_dim, S_bright)`` written straight into the FFT's zero-padded inputs (``(*B, C, P_y, P_x)``;
+        their ``H × W`` corners are the parts). In an autograd graph, the parts are formed as usual and copied."""
+        dim_buf, dim = padded_buffer(sources, self.full.padded)
+        bright_buf, bright = padded_buffer(sources, self.full.padded)
+        if torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad):
+            d = torch.minimum(sources, level)
+            dim.copy_(d)
+            bright.copy_(sources - d)
+        else:
+            torch.minimum(sources, level, out=dim)
+            torch.sub(sources, dim, out=bright)
+        return dim_buf, bright_buf
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
-        the level, or a mask of it) is not zero."""
+        the level, or a mask of it; its ``H × W`` corner if larger) is not zero."""
         b = self.tile
+        bright = bright[..., : self.height, : self.width]
         peak = F.max_pool2d(bright.detach().reshape(-1, *bright.shape[-3:]).to(torch.float32), b, stride=b, ceil_mode=True)
         return (peak.amax(-3) > 0).nonzero()
 
     def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None,
               parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """``S_dim ⊛ K + S_bright ⊛ K_ring`` in the sources' dtype plus ``S_bright ⊛ K_core`` in float64 on
-        ``tiles`` (all that hold a light above ``level`` where ``None``); ``parts``: ``(S_dim, S_bright)`` if known."""
-        dim, bright = parts if parts is not None else (torch.minimum(sources, level), None)
-        if bright is None:
-            bright = sources - dim
+        ``tiles`` (all that hold a light above ``level`` where ``None``); ``parts``: :meth:`_parts`' padded
+        ``(S_dim, S_bright)`` if known."""
+        dim, bright = parts if parts is not None else self._parts(sources, level)
         if tiles is None:
             tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
-        spec = torch.fft.rfft2(dim, s=full.padded).mul_(full.spectrum)
-        spec.addcmul_(torch.fft.rfft2(bright, s=full.padded), self.ring)
-        # the inverse along the columns, then along the rows only for the image's rows (the 2-D c2r would
-        # also copy the whole spectrum first)
-        rows = torch.fft.ifft(spec, dim=-2)[..., full.ry : full.ry + h, :]
-        out = torch.fft.irfft(rows, n=full.padded[1], dim=-1)[..., full.rx : full.rx + w]
+        spec = torch.fft.rfft2(dim)
+        spec = spec * full.spectrum if spec.requires_grad else spec.mul_(full.spectrum)
+        spec = spec + torch.fft.rfft2(bright) * self.ring if spec.requires_grad else spec.addcmul_(torch.fft.rfft2(bright), self.ring)
+        out = inverse_on_image(spec, full.padded, h, w)
+        bright = bright[..., :h, :w]
         if tiles.shape[0] == 0:
             return out
         lead = out.shape[:-3]
