@@ -29,6 +29,7 @@ from .derived_psf import derived_psf
 from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
 from .sources import add_glare, clamp_unit
+from .strided_sample import strided_sample
 
 __all__ = ["Glare", "glare", "GlareInfo", "luminance_of", "quantised_pupil_radius", "PUPIL_STEP"]
 
@@ -281,30 +282,34 @@ class Glare(nn.Module):
     def auto_white(y: torch.Tensor, mask: torch.Tensor, adaptation: float) -> float:
         """Reference white for ``ref_white=None``: the larger of 5× the adaptation luminance (a white
         surface under the scene's light, against an average reflectance of about 18 %) and the
-        99th percentile of the background (non-source) luminance, so that little of it clips."""
+        99th percentile of the background (non-source) luminance, so that little of it clips.
+        The percentile is taken on :func:`~torchglare.pipeline.strided_sample.strided_sample`'s pixels
+        (every pixel of frames up to 2¹⁹ pixels), by a selection in ``y``'s own dtype (exact)."""
+        y, mask = strided_sample(y.detach()), strided_sample(mask.detach())
         background = y[mask < 0.5].reshape(-1)
         if background.numel() == 0:
             return 5.0 * adaptation
         k = max(1, int(round(0.99 * background.numel())))
-        p99 = float(background.double().kthvalue(k).values)
+        p99 = float(background.kthvalue(k).values)
         return max(5.0 * adaptation, p99)
 
     def _auto_black(self, stim: torch.Tensor, mask: torch.Tensor, adaptation: float, white: float) -> float:
         """Reference black for ``ref_black=None`` (:func:`~torchglare.pipeline.reference_white.dark_black`),
         from the median and 1st-percentile background pixels of the scene's stimulus (without glare:
-        the scene is shown dark, the glare on top of it)."""
+        the scene is shown dark, the glare on top of it), among
+        :func:`~torchglare.pipeline.strided_sample.strided_sample`'s pixels."""
         r = self.response
         if not white > 0:
             return 0.0
-        flat = stim.detach().movedim(-3, -1).reshape(-1, stim.shape[-3]).to(torch.float64)
-        keep = (mask.detach().reshape(-1) < 0.5)
-        if int(keep.sum()) == 0:
+        stim, mask = strided_sample(stim.detach()), strided_sample(mask.detach())
+        keep = (mask.reshape(-1, *mask.shape[-2:]) < 0.5)  # (B, h, w)
+        if not bool(keep.any()):
             return 0.0
-        flat = flat[keep]
-        y = 0.5 * (flat[:, 0] + flat[:, 1])
+        channels = stim.reshape(-1, *stim.shape[-3:]).movedim(-3, -1)[keep]  # (n, 4): the background pixels only
+        y = 0.5 * (channels[:, 0].double() + channels[:, 1].double())
         n = y.numel()
         # the pixel at quantile q (a selection, not a full sort of the frame)
-        pick = lambda q: flat[y.kthvalue(min(n, int(q * n) + 1)).indices].reshape(1, -1, 1, 1)  # noqa: E731
+        pick = lambda q: channels[y.kthvalue(min(n, int(q * n) + 1)).indices].double().reshape(1, -1, 1, 1)  # noqa: E731
         settings = dict(ref_white=white, k_cone=_scalar(r.k_cone), k_rod=_scalar(r.k_rod),
                         rod_saturation=_scalar(r.rod_saturation), colourspace=r.colourspace, encoding=r.encoding)
 
@@ -464,11 +469,14 @@ class Glare(nn.Module):
         if self.fixed_white is None:  # only where the user asked for it (a learnt white is never touched)
             white = self.auto_white(y, mask, adaptation)
             if plan is not None:
-                white = fall_off_white(plan, self._equivalent_pixels(y, threshold), adaptation, white,
+                peak = float(y.max())  # the sources' light in pixels of the brightest one (Glare._equivalent_pixels)
+                equivalent = float(((y * mask).flatten(1).sum(1) / peak).max()) if peak > 0 else 0.0
+                white = fall_off_white(plan, equivalent, adaptation, white,
                                        extent=max(image.shape[-2:]) / 2 * plan.pixel_pitch)
             if psf is not None and n_src:
                 # photopic luminance with glare: (L + M)/2 is Y for the D65-balanced cone basis of grey light
-                white = max(white, saturation_white(0.5 * (glared[..., 0, :, :] + glared[..., 1, :, :])))
+                sample = strided_sample(glared.detach())
+                white = max(white, saturation_white(0.5 * (sample[..., 0, :, :] + sample[..., 1, :, :])))
             white = max(white, _scalar(black) * 1.01 + 1e-6)
         if self.fixed_black is None:
             black = self._auto_black(stim, mask, adaptation, _scalar(white))
