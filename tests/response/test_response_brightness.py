@@ -201,3 +201,22 @@ def test_blockwise_cpu_path_matches_the_plain_formula_and_its_gradient():
         assert torch.allclose(y, _value_plain(x, fit), rtol=1e-12, atol=1e-12), name
         (g,) = torch.autograd.grad(y.sum(), x_)
         assert torch.allclose(g, _slope(x, fit), rtol=1e-12, atol=1e-15), name
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_blocks_on_one_piece_take_its_shortcut_with_the_same_values(dtype):
+    """Blocks wholly below level 1 or wholly on the Weber branch are evaluated by that piece alone: sorted
+    luminances make such blocks (and mixed ones at the joints); every value as the plain float64 formula's."""
+    from torchglare.response.brightness import _CHUNK, _value_plain
+
+    g = torch.Generator().manual_seed(3)
+    x = torch.exp(torch.empty(6 * _CHUNK + 777, dtype=torch.float64).uniform_(-12, 20, generator=g)).sort().values
+    x[:5] = 0.0
+    for name, fit in BRIGHTNESS_FITS.items():
+        below, weber = x <= fit.level_one, x >= fit.weber_luminance
+        assert below[: 2 * _CHUNK].all() or weber[-2 * _CHUNK :].all()  # whole blocks on one piece exist
+        y = brightness(x.to(dtype), name).double()
+        ref = _value_plain(x, fit)
+        tol = 1e-6 if dtype == torch.float32 else 1e-12
+        assert torch.allclose(y, ref, rtol=tol, atol=tol), name
+        assert bool((y[1:] >= y[:-1]).all()), name  # still monotone across the blocks' seams

@@ -167,14 +167,18 @@ def _blockwise(x: torch.Tensor, kernel) -> torch.Tensor:
     The blocks are shared among ``torch.get_num_threads()`` threads, each taking the next free block:
     no pass waits for the others (on a shared machine, a thread-pool round per pass waits for its
     slowest thread; 3–10× slower on a loaded 2-core machine). ``x`` must be this function's caller's own
-    temporary. Under ``torch.compile`` the kernel runs whole: the compiler fuses the passes itself."""
+    temporary; ``kernel(part, True)`` may write its result into ``part`` and return it (then nothing is
+    copied) and may choose its path per block (``True``: a block, ``False``: the whole tensor). Under
+    ``torch.compile`` the kernel runs whole: the compiler fuses the passes itself."""
     if torch.compiler.is_compiling() or x.device.type != "cpu" or not x.is_contiguous() or x.numel() <= 2 * _CHUNK:
-        return kernel(x)
+        return kernel(x, False)
     grad = torch.is_grad_enabled()
 
     def run(part: torch.Tensor) -> None:
         with torch.set_grad_enabled(grad):  # grad mode is per thread
-            part.copy_(kernel(part))
+            out = kernel(part, True)
+            if out is not part:
+                part.copy_(out)
 
     parts = x.view(-1).split(_CHUNK)
     workers = min(torch.get_num_threads(), len(parts))
@@ -193,19 +197,32 @@ def _value(luminance: torch.Tensor, fit: BrightnessFit, scale: Scale, offset: Sc
     if torch.compiler.is_compiling():
         return _value_plain(_affine(luminance, scale, offset), fit)
     a = _affine(luminance, scale, offset, 1.0 / fit.level_one)  # r = x/L₁, a new tensor
-    return _blockwise(a, lambda r: _value_of_ratio(r, fit))
+    return _blockwise(a, lambda r, block: _value_of_ratio(r, fit, block))
 
 
-def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
-    """B from r = x/L₁ (consumes ``a``)."""
+def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit, block: bool = False) -> torch.Tensor:
+    """B from r = x/L₁, written into ``a`` (its caller's temporary) and returned.
+
+    ``block``: ``a`` is one cache-sized block, whose range (one ``aminmax``) picks the cheaper path
+    where all of it lies on one piece: below level 1 only the linear piece (2 passes instead of 16),
+    on the Weber branch only ``s·w + (B(L_W) − s_W·w)`` (3 passes; ``w`` the levels per unit of ln L).
+    The same values to float32 rounding (about 1e-7 relative).
+    """
     span = fit.span
-    out = a.clamp(0.0, 1.0)  # the linear piece, x/L₁ on [0, L₁]
-    a.clamp_min_(1.0).log_()  # s = ln(x/L₁) ≥ 0, exactly 0 up to L₁
-    c = a.clamp_max(span)  # s on the fitted span
-    out.add_(a.sub_(c), alpha=fit.slope)  # the Weber piece, zero below L_W
-    c.mul_(2.0 / span).sub_(1.0)  # t ∈ [−1, 1]
-    _horner_into(a, c, fit.poly)  # R(t)
-    return out.addcmul_(c.add_(1.0), a, value=span / 2)  # the fitted piece, s·R, exactly 0 below L₁
+    if block:
+        low, high = (float(v) for v in torch.aminmax(a))
+        if high <= 1.0:
+            return a.clamp_(0.0, 1.0)
+        if low >= fit.weber_luminance / fit.level_one:
+            offset = 1.0 + span * math.fsum(fit.poly) - span * fit.slope  # B(L_W) − s_W·w
+            return torch.add(torch.tensor(offset, dtype=a.dtype), a.log_(), alpha=fit.slope, out=a)
+    s = torch.clamp_min(a, 1.0).log_()  # s = ln(x/L₁) ≥ 0, exactly 0 up to L₁
+    a.clamp_(0.0, 1.0)  # the linear piece, x/L₁ on [0, L₁]: a now holds B
+    mid = s.clamp_max(span)  # s on the fitted span
+    a.add_(s.sub_(mid), alpha=fit.slope)  # the Weber piece, zero below L_W
+    t = torch.add(torch.tensor(-1.0, dtype=a.dtype), mid, alpha=2.0 / span, out=s) if a.device.type == "cpu" \
+        else torch.mul(mid, 2.0 / span, out=s).sub_(1.0)  # t ∈ [−1, 1]
+    return a.addcmul_(mid, _horner_into(torch.empty_like(t), t, fit.poly))  # the fitted piece, s·R(t), exactly 0 below L₁
 
 
 def _slope(x: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
@@ -271,7 +288,7 @@ class _Brightness(torch.autograd.Function):
         if torch.is_grad_enabled():  # create_graph=True: keep the derivative differentiable
             gx = grad * _slope(x, ctx.fit)
         else:
-            gx = _blockwise(x, lambda part: _slope_inplace(part, ctx.fit)).mul_(grad)
+            gx = _blockwise(x, lambda part, block: _slope_inplace(part, ctx.fit)).mul_(grad)
         g_lum = g_scale = g_offset = None
         if ctx.needs_input_grad[0]:
             g_lum = (gx if scale is None else gx * scale).sum_to_size(luminance.shape)
