@@ -49,8 +49,8 @@ def padded_buffer(x: torch.Tensor, padded: tuple[int, int]) -> tuple[torch.Tenso
     over the buffer instead of ``F.pad``'s fill and copy)."""
     h, w = x.shape[-2:]
     buf = x.new_empty(*x.shape[:-2], *padded)
-    buf[..., h:, :] = 0
-    buf[..., :h, w:] = 0
+    buf[..., h:, :].zero_()
+    buf[..., :h, w:].zero_()
     return buf, buf[..., :h, :w]
 
 
@@ -64,20 +64,21 @@ def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
 def inverse_on_image(spectrum: torch.Tensor, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
     """The ``height × width`` corner of ``irfft2(spectrum, s=padded)``: the inverse along the columns,
     then along the rows for the image's rows only, one image channel at a time (a channel's spectrum
-    stays in cache between the two passes: about 1.5× faster than the batched call on 2 cores).
+    stays in cache between the two passes: about 1.5× faster than the batched call on 2 cores), each
+    written into its place of the result (a view of ``(*, H, P_x)``: nothing copied out).
 
     Shape:
         ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
     """
     lead = spectrum.shape[:-2]
     flat = spectrum.reshape(-1, *spectrum.shape[-2:])
-    out = torch.empty(flat.shape[0], height, width, dtype=spectrum.real.dtype, device=spectrum.device)
     if torch.is_grad_enabled() and spectrum.requires_grad:
         parts = [torch.fft.irfft(torch.fft.ifft(c, dim=-2)[:height], n=padded[1], dim=-1)[:, :width] for c in flat]
         return torch.stack(parts).reshape(*lead, height, width)
+    out = torch.empty(flat.shape[0], height, padded[1], dtype=spectrum.real.dtype, device=spectrum.device)
     for c, dst in zip(flat, out):
-        dst.copy_(torch.fft.irfft(torch.fft.ifft(c, dim=-2)[:height], n=padded[1], dim=-1)[:, :width])
-    return out.reshape(*lead, height, width)
+        torch.fft.irfft(torch.fft.ifft(c, dim=-2)[:height], n=padded[1], dim=-1, out=dst)
+    return out.unflatten(0, lead)[..., :width] if lead else out[0, :, :width]
 
 
 class KernelSpectrum:

@@ -160,7 +160,7 @@ def _interpolate(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     s = t.numel() // 2
     lead, (hn, wn) = y.shape[:-2], y.shape[-2:]
     x = F.interpolate(y.reshape(-1, 1, hn, wn), scale_factor=s, mode="bilinear", align_corners=False)
-    return x[..., s : s * (hn - 1), s : s * (wn - 1)].reshape(*lead, s * (hn - 2), s * (wn - 2))
+    return x[:, 0, s : s * (hn - 1), s : s * (wn - 1)].unflatten(0, lead)  # a view: nothing copied
 
 
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
@@ -262,7 +262,8 @@ class FarFieldConvolution:
         coarse = self._coarse_field(sources)
         # the light the interpolated far field puts on the image, on the nodes: Σ_m y_m · (its pixels' weights)
         got = torch.einsum("...yx,y,x->...", coarse.double(), self.node_rows, self.node_cols)[..., None, None]
-        target = (sources * self.on_image.to(sources.dtype)).sum((-2, -1), keepdim=True).double()
+        # Σ_p S(p)·A(p) per image and channel, one pass (a batched dot product, no full-size temporary)
+        target = (sources.flatten(-2)[..., None, :] @ self.on_image.to(sources.dtype).flatten(-2)[..., :, None]).double()
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
         far = _interpolate(coarse * scale.to(sources.dtype), self.tent.to(sources.dtype))[..., : self.height, : self.width]
         return self.near(sources, level).add_(far)

@@ -46,7 +46,7 @@ def bright_level(stimulus: torch.Tensor, factor: float = BRIGHT_FACTOR, floor: f
     """
     with torch.no_grad():
         sample = stimulus[..., ::4, ::4].clamp_min(floor)
-        return sample.log().mean((-2, -1), keepdim=True, dtype=torch.float64).exp().mul_(factor).to(stimulus.dtype)
+        return sample.log().mean((-2, -1), keepdim=True).exp().mul_(factor).to(stimulus.dtype)
 
 
 class NearField:
@@ -114,9 +114,10 @@ class NearField:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
         the level, or a mask of it; its ``H × W`` corner if larger) is not zero."""
         b = self.tile
-        bright = bright[..., : self.height, : self.width]
-        peak = F.max_pool2d(bright.detach().reshape(-1, *bright.shape[-3:]).to(torch.float32), b, stride=b, ceil_mode=True)
-        return (peak.amax(-3) > 0).nonzero()
+        bright = bright[..., : self.height, : self.width].detach()
+        any_channel = bright.reshape(-1, *bright.shape[-3:]).amax(-3, keepdim=True).to(torch.float32)
+        peak = F.max_pool2d(any_channel, b, stride=b, ceil_mode=True)
+        return (peak[:, 0] > 0).nonzero()
 
     def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None,
               parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
