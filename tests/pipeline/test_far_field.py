@@ -74,6 +74,19 @@ def test_tent_splat_and_interpolation_are_adjoint_and_keep_light():
         assert torch.isclose(w.sum(), torch.tensor(1.0, dtype=torch.float64))
 
 
+def test_float32_splat_by_one_convolution_matches_the_separable_splat():
+    """The float32 splat (one strided conv2d with the tents' outer product) against the float64 one by two
+    matrix products: a wrong offset of the taps or of the padding moves light between nodes."""
+    g = torch.Generator().manual_seed(5)
+    for s in (2, 4, 8):
+        x = torch.rand(2, 3, 5 * s, 7 * s, dtype=torch.float64, generator=g)
+        x[0, 1, 0, 0] = x[1, 2, -1, -1] = 50.0  # corner pixels: their ghost nodes
+        ref = ff._splat(x, ff._tent(s, torch.float64, None))
+        got = ff._splat(x.float(), ff._tent(s, torch.float32, None))
+        assert got.dtype == torch.float32 and got.shape == ref.shape == (2, 3, 7, 9)
+        assert torch.allclose(got.double(), ref, rtol=1e-6, atol=1e-6 * float(ref.max()))
+
+
 def test_coarse_kernel_keeps_the_light_exactly():
     k = _kernel(61)
     for s in (2, 3, 4, 8):

@@ -144,9 +144,19 @@ def _splat(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     """Bilinear splat of ``x`` (``(*, H, W)``, sides multiples of s) onto the ``(H/s + 2) × (W/s + 2)``
     nodes at the blocks' centres (a ghost row and column of nodes beyond each border), separably.
 
+    In float32 one strided ``conv2d`` with the tents' outer product (``2s × 2s`` taps, the borders
+    zero-padded by ``3s/2``: node ``j``'s pixels start at ``s·j − 3s/2``), one pass over the frame; in
+    other dtypes two ``(…, s) @ (s, 3)`` products (:func:`_splat_axis`).
+
     Shape:
         ``(*, H, W)`` → ``(*, H/s + 2, W/s + 2)``.
     """
+    s = t.numel() // 2
+    if x.dtype == torch.float32 and not x.requires_grad:
+        lead, (h, w) = x.shape[:-2], x.shape[-2:]
+        taps = (t[:, None] * t[None, :]).to(x.dtype)[None, None]
+        out = F.conv2d(x.reshape(-1, 1, h, w), taps, stride=s, padding=3 * s // 2)
+        return out[:, 0].unflatten(0, lead)
     return _splat_axis(_splat_axis(x, t, -2), t, -1)
 
 
@@ -263,7 +273,7 @@ class FarFieldConvolution:
         # the light the interpolated far field puts on the image, on the nodes: Σ_m y_m · (its pixels' weights)
         got = torch.einsum("...yx,y,x->...", coarse.double(), self.node_rows, self.node_cols)[..., None, None]
         # Σ_p S(p)·A(p) per image and channel, one pass (a batched dot product, no full-size temporary)
-        target = (sources.flatten(-2)[..., None, :] @ self.on_image.to(sources.dtype).flatten(-2)[..., :, None]).double()
+        target = torch.linalg.vecdot(sources.flatten(-2), self.on_image.to(sources.dtype).flatten(-2))[..., None, None].double()
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
         far = _interpolate(coarse * scale.to(sources.dtype), self.tent.to(sources.dtype))[..., : self.height, : self.width]
         return self.near(sources, level).add_(far)
