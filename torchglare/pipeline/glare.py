@@ -438,14 +438,18 @@ class Glare(nn.Module):
         t = {}
         t0 = time.perf_counter()
         scaled = image * self.exposure if self.exposure != 1.0 else image
-        # the response's (4, 3) RGB → L, M, S, rod matrix (rgb_to_stimulus, held: not rebuilt per call)
-        stim = mix_channels(self.response.rgb_to_stimulus.to(dtype=scaled.dtype, device=scaled.device), scaled)
+        # the response's (4, 3) RGB → L, M, S, rod matrix (rgb_to_stimulus, held: not rebuilt per call) and
+        # luminance_of's row for Y: the stimulus and the luminance in one pass over the image (as adapt() does)
+        import colour
+
+        row = torch.as_tensor(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ[1], dtype=scaled.dtype, device=scaled.device)
+        both = mix_channels(torch.cat([self.response.rgb_to_stimulus.to(dtype=scaled.dtype, device=scaled.device),
+                                       row[None]]), scaled)
+        stim, y = both[..., :4, :, :], both[..., 4:, :, :].detach()
+        adaptation = float(torch.exp(torch.log(y.clamp_min(1e-6)).mean()))
+        eye = self._adapted_eye(adaptation)
         if threshold is None:
-            y, adaptation, eye, threshold = self.adapt(image)
-        else:
-            y = luminance_of(scaled.detach())
-            adaptation = float(torch.exp(torch.log(y.clamp_min(1e-6)).mean()))
-            eye = self._adapted_eye(adaptation)
+            threshold = self._threshold(image, adaptation, eye)
         plan = None
         if psf is None:
             plan = self._plan(image, y, adaptation, eye, threshold)
