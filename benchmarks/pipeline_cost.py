@@ -53,6 +53,7 @@ import torch
 from torchglare import Glare
 from torchglare.eye import Eye
 from torchglare.optics.czt import next_fast_len
+import torchglare.pipeline.strided_sample as sampling
 from torchglare.pipeline.far_field import FarFieldConvolution
 from torchglare.pipeline.sources import add_glare
 from torchglare.response.colour import mix_channels
@@ -141,6 +142,17 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
         return call(g, img.to(dtype), psf=p.to(dtype=dtype), threshold=info.threshold)[0].double()
 
     split, full32, full64 = display(psf, torch.float32), display(plain, torch.float32), display(plain, torch.float64)
+    # the cached frame as the module gives it (its automatic white from a strided subsample) against the float64
+    # full-resolution convolution with the white that every pixel gives (strided_sample off)
+    frame_out = call(module, img)[0].double()
+    whole = sampling.SAMPLE_PIXELS
+    sampling.SAMPLE_PIXELS = 1 << 62
+    try:
+        white_all = call(module, img)[1].ref_white
+    finally:
+        sampling.SAMPLE_PIXELS = whole
+    same["ref_white"] = white_all
+    truth_all = display(plain, torch.float64)
     stim, mask = _inputs(module, img, info)
     ours = add_glare(stim, psf, mask).double().sum((-2, -1))
     truth = add_glare(stim.double(), plain.to(dtype=torch.float64), mask.double()).sum((-2, -1))
@@ -153,7 +165,9 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
     out = {"split": (f"{used.split}, near field {near}" if isinstance(used, FarFieldConvolution)
                      else "none (full resolution)"),
            "energy": float(((ours - truth).abs() / src).max())}
-    for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64)):
+    out["white"], out["white_all"] = float(info.ref_white), float(white_all)
+    for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64),
+                         ("auto_vs_full64", frame_out, truth_all)):
         d = (x - ref).abs().amax(-3)
         out[f"max_{name}"] = float(d.max()) * 255
         out[f"over_{name}"] = int((d > 1 / 255).sum())
@@ -253,6 +267,9 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
                   f"| full resolution, float32 (today's) | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
                   f"| full resolution, float64 | {meta['max_vs_full64']:.3g} | {meta['over_vs_full64']} |",
                   f"| (today's float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
+                  f"| full resolution, float64, reference white from every pixel ({meta['white_all']:.4g} cd/m²; the "
+                  f"cached frame's from a strided subsample: {meta['white']:.4g}) | {meta['max_auto_vs_full64']:.3g} | "
+                  f"{meta['over_auto_vs_full64']} |",
                   "", f"Energy of the convolution per channel against the full-resolution float64 one: max |Δ Σ| / Σ sources "
                   f"= {meta['energy']:.2g}.", ""]
     text = "\n".join(lines) + "\n"

@@ -20,15 +20,16 @@ __all__ = ["SAMPLE_PIXELS", "sample_stride", "strided_sample"]
 SAMPLE_PIXELS = 1 << 19  # pixels per image kept for a percentile (a 1080p frame: every 2nd row and column)
 
 
-def sample_stride(height: int, width: int, pixels: int = SAMPLE_PIXELS) -> int:
-    """The smallest ``s ≥ 1`` with ``⌈H/s⌉·⌈W/s⌉ ≤ pixels``."""
+def sample_stride(height: int, width: int, pixels: int | None = None) -> int:
+    """The smallest ``s ≥ 1`` with ``⌈H/s⌉·⌈W/s⌉ ≤ pixels`` (default :data:`SAMPLE_PIXELS`, read at the call)."""
+    pixels = SAMPLE_PIXELS if pixels is None else int(pixels)
     s = max(1, math.isqrt(max(1, (height * width) // max(1, pixels))))
     while -(-height // s) * -(-width // s) > pixels:
         s += 1
     return s
 
 
-def strided_sample(x: torch.Tensor, pixels: int = SAMPLE_PIXELS) -> torch.Tensor:
+def strided_sample(x: torch.Tensor, pixels: int | None = None) -> torch.Tensor:
     """``x[..., ::s, ::s]`` with :func:`sample_stride`'s ``s`` (a view; ``x`` itself when ``s = 1``).
 
     Shape:
