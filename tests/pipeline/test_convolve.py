@@ -44,3 +44,42 @@ def test_kernel_wider_than_the_image_matches_direct_convolution():
     k = torch.rand(2, 25, 25, dtype=torch.float64)  # wider than 2H − 1 and 2W − 1: cropped inside
     ref = torch.nn.functional.conv2d(torch.nn.functional.pad(img, (12, 12, 12, 12)), k.flip(-1, -2)[:, None], groups=2)
     assert torch.allclose(fft_convolve(img, k), ref, atol=1e-12)
+
+
+def _direct(img: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+    """Zero-padded linear convolution by conv2d (no FFT), the same size as ``img``."""
+    r = k.shape[-1] // 2
+    c = img.shape[-3]
+    return torch.nn.functional.conv2d(torch.nn.functional.pad(img, (r, r, r, r)), k.flip(-1, -2)[:, None], groups=c)
+
+
+def test_fft_size_is_image_plus_radius_and_nothing_folds_back():
+    """The FFT is only H + r long (not H + 2r): sources on every border and corner, kernels whose radius
+    reaches past the image's far side and lopsided (a flipped or shifted kernel shows), against conv2d."""
+    from torchglare.optics.czt import next_fast_len
+    from torchglare.pipeline.convolve import KernelSpectrum
+
+    g = torch.Generator().manual_seed(7)
+    for (h, w), m in (((17, 23), 9), ((17, 23), 31), ((8, 40), 21), ((31, 12), 61)):
+        img = 0.02 * torch.rand(2, 2, h, w, dtype=torch.float64, generator=g)
+        img[0, :, 0, 0] = img[0, :, -1, -1] = img[1, :, 0, -1] = img[1, :, -1, 0] = 1e5  # the corners
+        img[1, 0, h // 2, 0] = img[1, 1, 0, w // 2] = 3e4  # the left and top borders
+        k = torch.rand(2, m, m, dtype=torch.float64, generator=g)
+        k[:, : m // 2] *= 3.0  # lopsided: rows above the centre heavier
+        op = KernelSpectrum(k, h, w)
+        ry, rx = min(m // 2, h - 1), min(m // 2, w - 1)
+        assert op.padded == (next_fast_len(h + ry), next_fast_len(w + rx))
+        ref = _direct(img, k)
+        assert torch.allclose(op(img), ref, rtol=1e-11, atol=1e-11 * float(ref.max()))
+
+
+def test_padded_rfft2_and_inverse_on_image_match_torch():
+    from torchglare.pipeline.convolve import inverse_on_image, padded_rfft2
+
+    x = torch.rand(3, 2, 11, 14, dtype=torch.float64)
+    spec = padded_rfft2(x, (16, 20))
+    assert torch.equal(spec, torch.fft.rfft2(x, s=(16, 20)))
+    full = torch.fft.irfft2(spec, s=(16, 20))
+    assert torch.allclose(inverse_on_image(spec, (16, 20), 11, 14), full[..., :11, :14], atol=1e-14)
+    one = inverse_on_image(spec[0, 0], (16, 20), 11, 14)  # no leading axes
+    assert one.shape == (11, 14) and torch.allclose(one, full[0, 0, :11, :14], atol=1e-14)
