@@ -80,6 +80,21 @@ def test_padded_rfft2_and_inverse_on_image_match_torch():
     spec = padded_rfft2(x, (16, 20))
     assert torch.equal(spec, torch.fft.rfft2(x, s=(16, 20)))
     full = torch.fft.irfft2(spec, s=(16, 20))
-    assert torch.allclose(inverse_on_image(spec, (16, 20), 11, 14), full[..., :11, :14], atol=1e-14)
-    one = inverse_on_image(spec[0, 0], (16, 20), 11, 14)  # no leading axes
+    assert torch.allclose(inverse_on_image([(spec.clone(), None)], (16, 20), 11, 14), full[..., :11, :14], atol=1e-14)
+    one = inverse_on_image([(spec[0, 0].clone(), None)], (16, 20), 11, 14)  # no leading axes
     assert one.shape == (11, 14) and torch.allclose(one, full[0, 0, :11, :14], atol=1e-14)
+    # products of broadcasting terms: a per-channel kernel and a per-image one
+    k1, k2 = torch.rand(2, 16, 11, dtype=torch.complex128), torch.rand(3, 1, 16, 11, dtype=torch.complex128)
+    other = torch.rand(3, 2, 16, 11, dtype=torch.complex128)
+    want = torch.fft.irfft2(spec * k1 + other * k2, s=(16, 20))[..., :11, :14]
+    assert torch.allclose(inverse_on_image([(spec.clone(), k1), (other, k2)], (16, 20), 11, 14), want, atol=1e-14)
+
+
+def test_equal_images_of_a_batch_give_bitwise_equal_results():
+    """A batched complex product rounds differently where its vector blocks start: the channels are
+    multiplied one at a time, so equal images come back equal (RandomGlare's same_on_batch)."""
+    from torchglare.pipeline.convolve import KernelSpectrum
+
+    x = torch.rand(1, 4, 135, 240, generator=torch.Generator().manual_seed(0)).expand(5, -1, -1, -1).contiguous()
+    out = KernelSpectrum(torch.rand(4, 31, 31), 135, 240)(x)
+    assert all(torch.equal(out[i], out[0]) for i in range(5))

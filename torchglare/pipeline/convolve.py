@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 
 from ..optics.czt import next_fast_len
@@ -61,24 +63,42 @@ def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     return torch.fft.rfft2(buf)
 
 
-def inverse_on_image(spectrum: torch.Tensor, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
-    """The ``height × width`` corner of ``irfft2(spectrum, s=padded)``: the inverse along the columns,
-    then along the rows for the image's rows only, one image channel at a time (a channel's spectrum
-    stays in cache between the two passes: about 1.5× faster than the batched call on 2 cores), each
-    written into its place of the result (a view of ``(*, H, P_x)``: nothing copied out).
+def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
+    """The ``height × width`` corner of ``irfft2(Σ spectrum·kernel, s=padded)`` over ``terms``, pairs
+    ``(spectrum, kernel)`` that broadcast (``kernel`` may be ``None``: 1). One image channel at a time:
+    its products, the inverse along the columns, then along the rows for the image's rows only, written
+    into its place of the result (a view of ``(*, H, P_x)``: nothing copied out). The channel stays in
+    cache between the passes (about 1.5× faster than batched calls on 2 cores), and equal channels give
+    bitwise equal results (a batched product rounds differently where its blocks start).
+    The first term's spectrum is overwritten unless it is in an autograd graph.
 
     Shape:
-        ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
+        each ``spectrum``: ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
     """
-    lead = spectrum.shape[:-2]
-    flat = spectrum.reshape(-1, *spectrum.shape[-2:])
-    if torch.is_grad_enabled() and spectrum.requires_grad:
-        parts = [torch.fft.irfft(torch.fft.ifft(c, dim=-2)[:height], n=padded[1], dim=-1)[:, :width] for c in flat]
+    terms = [(sp, k) for sp, k in terms]
+    lead = torch.broadcast_shapes(*(t.shape[:-2] for pair in terms for t in pair if t is not None))
+    grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad for pair in terms for t in pair)
+    full = [(torch.broadcast_to(sp, (*lead, *sp.shape[-2:])), None if k is None else torch.broadcast_to(k, (*lead, *k.shape[-2:])))
+            for sp, k in terms]
+    own = not grad and terms[0][0].shape[:-2] == lead  # the first spectrum is the caller's temporary, one plane per channel
+
+    def plane(idx) -> torch.Tensor:
+        (sp, k), rest = full[0], full[1:]
+        acc = sp[idx] if k is None else (sp[idx].mul_(k[idx]) if own else sp[idx] * k[idx])
+        for sp2, k2 in rest:
+            acc = (acc.addcmul_(sp2[idx], k2[idx]) if own else acc + sp2[idx] * k2[idx]) if k2 is not None \
+                else (acc.add_(sp2[idx]) if own else acc + sp2[idx])
+        return torch.fft.ifft(acc, dim=-2)[:height]
+
+    indices = list(itertools.product(*(range(n) for n in lead)))
+    if grad:
+        parts = [torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width] for idx in indices]
         return torch.stack(parts).reshape(*lead, height, width)
-    out = torch.empty(flat.shape[0], height, padded[1], dtype=spectrum.real.dtype, device=spectrum.device)
-    for c, dst in zip(flat, out):
-        torch.fft.irfft(torch.fft.ifft(c, dim=-2)[:height], n=padded[1], dim=-1, out=dst)
-    return out.unflatten(0, lead)[..., :width] if lead else out[0, :, :width]
+    real = terms[0][0].real.dtype
+    out = torch.empty(*lead, height, padded[1], dtype=real, device=terms[0][0].device)
+    for idx in indices:
+        torch.fft.irfft(plane(idx), n=padded[1], dim=-1, out=out[idx])
+    return out[..., :width]
 
 
 class KernelSpectrum:
@@ -111,11 +131,7 @@ class KernelSpectrum:
     def __call__(self, image: torch.Tensor) -> torch.Tensor:
         if image.shape[-2:] != (self.height, self.width):
             raise ValueError(f"this spectrum convolves {self.height}×{self.width} images, got {tuple(image.shape[-2:])}")
-        spec = padded_rfft2(image, self.padded)
-        spec = spec * self.spectrum if (spec.requires_grad or self.spectrum.requires_grad
-                                        or spec.shape != torch.broadcast_shapes(spec.shape, self.spectrum.shape)) \
-            else spec.mul_(self.spectrum)
-        return inverse_on_image(spec, self.padded, self.height, self.width)
+        return inverse_on_image([(padded_rfft2(image, self.padded), self.spectrum)], self.padded, self.height, self.width)
 
 
 def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:

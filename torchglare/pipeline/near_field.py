@@ -129,10 +129,7 @@ class NearField:
             tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
-        spec = torch.fft.rfft2(dim)
-        spec = spec * full.spectrum if spec.requires_grad else spec.mul_(full.spectrum)
-        spec = spec + torch.fft.rfft2(bright) * self.ring if spec.requires_grad else spec.addcmul_(torch.fft.rfft2(bright), self.ring)
-        out = inverse_on_image(spec, full.padded, h, w)
+        out = inverse_on_image([(torch.fft.rfft2(dim), full.spectrum), (torch.fft.rfft2(bright), self.ring)], full.padded, h, w)
         bright = bright[..., :h, :w]
         if tiles.shape[0] == 0:
             return out
