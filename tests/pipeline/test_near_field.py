@@ -116,3 +116,24 @@ def test_float32_glare_on_a_small_night_scene_within_one_display_step(size):
     assert isinstance(conv, ff.FarFieldConvolution) and conv.near.full64 is None  # the float32 near field ran
     truth = Glare(scene.field_of_view, **kw)(scene.image, psf=plain, threshold=200.0)
     assert float((ours - truth).abs().max()) <= 1 / 255
+
+
+def test_reused_buffers_give_the_same_result_and_stay_out_of_graphs():
+    """The padded parts and spectra come from the near field's workspace on later calls: the margins stay
+    zero (a second, different frame is exact too) and a call inside an autograd graph lends nothing."""
+    k = _kernel(2 * 21 + 1, channels=2)
+    x = _scene()
+    op = NearField(k, H, W, torch.float32, core_radius=4)
+    level = bright_level(x.float())
+    first = op(x.float(), level)
+    assert op.work.nbytes > 0  # the buffers came back
+    other = x.flip(-1).contiguous()
+    ref = fft_convolve(other, k)
+    again = op(other.float(), level)
+    assert torch.allclose(again.double(), ref, rtol=1e-3, atol=1e-6 * float(ref.max()))
+    assert torch.equal(op(x.float(), level), first)
+    held = op.work.nbytes
+    g = x.float().requires_grad_(True)
+    out = op(g, level)
+    out.sum().backward()
+    assert op.work.nbytes == held and g.grad is not None and torch.isfinite(g.grad).all()

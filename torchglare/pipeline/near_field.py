@@ -29,6 +29,7 @@ import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
 from .convolve import KernelSpectrum, inverse_on_image, padded_buffer, wrapped_spectrum
+from .workspace import Workspace
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
 
@@ -77,12 +78,14 @@ class NearField:
         self.tile_fft = next_fast_len(self.tile + 2 * r)
         self.core = torch.fft.rfft2(core, s=(self.tile_fft, self.tile_fft))
         self._near64 = near  # for the float64 fallback, prepared when first needed
+        self.work = Workspace()  # the padded parts and their spectra, reused between calls
 
     @property
     def nbytes(self) -> int:
         if self.full64 is not None:
             return self.full64.nbytes
-        return self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near64))
+        return (self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near64))
+                + self.work.nbytes)
 
     def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None) -> torch.Tensor:
         """``level``: ``L`` (:func:`bright_level`, ``(*B, C, 1, 1)``); ``None``: from ``sources`` themselves."""
@@ -98,17 +101,45 @@ class NearField:
 
     def _parts(self, sources: torch.Tensor, level: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(S_dim, S_bright)`` written straight into the FFT's zero-padded inputs (``(*B, C, P_y, P_x)``;
-        their ``H × W`` corners are the parts). In an autograd graph, the parts are formed as usual and copied."""
-        dim_buf, dim = padded_buffer(sources, self.full.padded)
-        bright_buf, bright = padded_buffer(sources, self.full.padded)
+        their ``H × W`` corners are the parts), taken from :attr:`work` outside an autograd graph (their
+        margins stay zero: only the corners are written). In a graph, the parts are formed as usual and copied."""
         if torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad):
+            (dim_buf, dim), (bright_buf, bright) = (padded_buffer(sources, self.full.padded) for _ in range(2))
             d = torch.minimum(sources, level)
             dim.copy_(d)
             bright.copy_(sources - d)
-        else:
-            torch.minimum(sources, level, out=dim)
-            torch.sub(sources, dim, out=bright)
+            return dim_buf, bright_buf
+        key = (tuple(sources.shape), sources.dtype, sources.device)
+        dim_buf, bright_buf = (self.work.take((name, key), lambda: padded_buffer(sources, self.full.padded)[0])
+                               for name in ("dim", "bright"))
+        h, w = self.height, self.width
+        dim = dim_buf[..., :h, :w]
+        torch.minimum(sources, level, out=dim)
+        torch.sub(sources, dim, out=bright_buf[..., :h, :w])
         return dim_buf, bright_buf
+
+    def _spectra(self, dim: torch.Tensor, bright: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``rfft2`` of the padded parts, into buffers of :attr:`work` outside an autograd graph."""
+        if torch.is_grad_enabled() and (dim.requires_grad or bright.requires_grad):
+            return torch.fft.rfft2(dim), torch.fft.rfft2(bright)
+        shape = (*dim.shape[:-1], dim.shape[-1] // 2 + 1)
+        cdtype = (1j * torch.zeros((), dtype=dim.dtype)).dtype
+        out = []
+        for name, part in (("dim spectrum", dim), ("bright spectrum", bright)):
+            buf = self.work.take((name, shape, cdtype, dim.device), lambda: torch.empty(shape, dtype=cdtype, device=dim.device))
+            out.append(torch.fft.rfft2(part, out=buf))
+        return out[0], out[1]
+
+    def _give_back(self, sources: torch.Tensor, buffers) -> None:
+        """Return :meth:`_parts`' and :meth:`_spectra`' buffers to :attr:`work` (those it lent)."""
+        if torch.is_grad_enabled() and any(b.requires_grad for b in buffers):
+            return
+        key = (tuple(sources.shape), sources.dtype, sources.device)
+        dim, bright, dspec, bspec = buffers
+        self.work.give(("dim", key), dim)
+        self.work.give(("bright", key), bright)
+        for name, spec in (("dim spectrum", dspec), ("bright spectrum", bspec)):
+            self.work.give((name, tuple(spec.shape), spec.dtype, spec.device), spec)
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
@@ -129,9 +160,12 @@ class NearField:
             tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
-        out = inverse_on_image([(torch.fft.rfft2(dim), full.spectrum), (torch.fft.rfft2(bright), self.ring)], full.padded, h, w)
+        dspec, bspec = self._spectra(dim, bright)
+        out = inverse_on_image([(dspec, full.spectrum), (bspec, self.ring)], full.padded, h, w)
+        buffers = (dim, bright, dspec, bspec)
         bright = bright[..., :h, :w]
         if tiles.shape[0] == 0:
+            self._give_back(sources, buffers)
             return out
         lead = out.shape[:-3]
         flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
@@ -144,6 +178,7 @@ class NearField:
             core = core[tiles[:, 0]]
         spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., : b + 2 * r, : b + 2 * r]
         spread = spread.to(out.dtype)
+        self._give_back(sources, buffers)  # the bright part's tiles are copied out: its buffer is free
         pieces = []
         for k, (i, ty, tx) in enumerate(tiles.tolist()):
             y0, x0 = ty * b - r, tx * b - r  # the tile's output starts r pixels before it
