@@ -17,9 +17,9 @@ ratio to the unit, timed in the same round right after the call:
 
 * **unit**: one ``torch.fft.rfft2`` of one float32 channel of 1440×2250 (the unit of issue 13's goal,
   282 units at filing), median of 7;
-* ``rfft2 padded ms``: one rfft2 of one channel at the padded size of today's full-resolution
-  convolution of the frame (``next_fast_len(H + 2r_y) × next_fast_len(W + 2r_x)``, the kernel cropped
-  to ``2H − 1 × 2W − 1``), for scale.
+* ``rfft2 padded ms``: one rfft2 of one channel at the padded size of the full-resolution
+  convolution of the frame (:func:`~torchglare.pipeline.convolve.padded_size`,
+  ``next_fast_len(H + r_y) × next_fast_len(W + r_x)``, the kernel cropped to ``2H − 1 × 2W − 1``), for scale.
 
 The convolution stage is also timed, in the same round, as it was before the split
 (``add_glare(stim, psf.kernels, mask)``: full resolution, kernel spectrum recomputed per call).
@@ -52,7 +52,7 @@ import torch
 
 from torchglare import Glare
 from torchglare.eye import Eye
-from torchglare.optics.czt import next_fast_len
+from torchglare.pipeline.convolve import padded_size
 import torchglare.pipeline.strided_sample as sampling
 from torchglare.pipeline.far_field import FarFieldConvolution
 from torchglare.pipeline.sources import add_glare
@@ -117,7 +117,7 @@ def _median_time(fn, repeats: int = 7) -> float:
 def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
     """Median seconds of one rfft2 of the goal's 1440×2250 plane and of one frame channel padded for ``m``."""
     ry, rx = min(m // 2, h - 1), min(m // 2, w - 1)
-    padded = (next_fast_len(h + 2 * ry), next_fast_len(w + 2 * rx))
+    padded = padded_size(h, w, ry, rx)
     unit_plane, frame_plane = torch.rand(*UNIT), torch.rand(h, w)
     unit = _median_time(lambda: torch.fft.rfft2(unit_plane))
     pad = _median_time(lambda: torch.fft.rfft2(frame_plane, s=padded), repeats=3)
@@ -264,9 +264,9 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
         lines += ["", "Errors of the cached frame's output (max over pixels and RGB of |Δ display|, in 1/255 of display "
                   "white; pixels more than 1/255 off):", "",
                   "| against | max Δ ×255 | pixels > 1/255 |", "|---|---:|---:|",
-                  f"| full resolution, float32 (today's) | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
+                  f"| full resolution, float32 | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
                   f"| full resolution, float64 | {meta['max_vs_full64']:.3g} | {meta['over_vs_full64']} |",
-                  f"| (today's float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
+                  f"| (full resolution: float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
                   f"| full resolution, float64, reference white from every pixel ({meta['white_all']:.4g} cd/m²; the "
                   f"cached frame's from a strided subsample: {meta['white']:.4g}) | {meta['max_auto_vs_full64']:.3g} | "
                   f"{meta['over_auto_vs_full64']} |",

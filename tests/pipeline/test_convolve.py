@@ -98,3 +98,23 @@ def test_equal_images_of_a_batch_give_bitwise_equal_results():
     x = torch.rand(1, 4, 135, 240, generator=torch.Generator().manual_seed(0)).expand(5, -1, -1, -1).contiguous()
     out = KernelSpectrum(torch.rand(4, 31, 31), 135, 240)(x)
     assert all(torch.equal(out[i], out[0]) for i in range(5))
+
+
+def test_reused_buffers_keep_later_calls_exact():
+    """A KernelSpectrum lends itself its padded input and spectrum on later calls: a second, different
+    image (sources at the border, where a dirty margin would fold in) is exact too, and a graph lends none."""
+    from torchglare.pipeline.convolve import KernelSpectrum
+
+    g = torch.Generator().manual_seed(2)
+    k = torch.rand(2, 15, 15, dtype=torch.float64, generator=g)
+    op = KernelSpectrum(k, 20, 26)
+    a, b = torch.rand(2, 2, 2, 20, 26, dtype=torch.float64, generator=g)
+    b[..., -1, :] = 1e3
+    first = op(a)
+    assert op.work.nbytes > 0
+    assert torch.allclose(op(b), _direct(b, k), rtol=1e-11, atol=1e-9)
+    assert torch.equal(op(a), first)
+    held = op.work.nbytes
+    x = a.clone().requires_grad_(True)
+    op(x).sum().backward()
+    assert op.work.nbytes == held and x.grad is not None

@@ -7,6 +7,7 @@ import itertools
 import torch
 
 from ..optics.czt import next_fast_len
+from .workspace import Workspace
 
 __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
            "inverse_on_image"]
@@ -123,15 +124,28 @@ class KernelSpectrum:
         self.padded = padded_size(self.height, self.width, self.ry, self.rx)
         self.dtype, self.channels = kernel.dtype, kernel.shape[-3]
         self.spectrum = wrapped_spectrum(cropped, self.padded)
+        self.work = Workspace()  # the padded image and its spectrum, reused between calls outside autograd graphs
 
     @property
     def nbytes(self) -> int:
-        return self.spectrum.numel() * self.spectrum.element_size()
+        return self.spectrum.numel() * self.spectrum.element_size() + self.work.nbytes
 
     def __call__(self, image: torch.Tensor) -> torch.Tensor:
         if image.shape[-2:] != (self.height, self.width):
             raise ValueError(f"this spectrum convolves {self.height}×{self.width} images, got {tuple(image.shape[-2:])}")
-        return inverse_on_image([(padded_rfft2(image, self.padded), self.spectrum)], self.padded, self.height, self.width)
+        if torch.is_grad_enabled() and (image.requires_grad or self.spectrum.requires_grad):
+            spec = padded_rfft2(image, self.padded)
+            return inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
+        key = (tuple(image.shape), image.dtype, image.device)
+        buf = self.work.take(("image", key), lambda: padded_buffer(image, self.padded)[0])
+        buf[..., : self.height, : self.width].copy_(image)  # the margins are still zero
+        shape = (*buf.shape[:-1], buf.shape[-1] // 2 + 1)
+        spec = self.work.take(("spectrum", key), lambda: torch.empty(shape, dtype=self.spectrum.dtype, device=image.device))
+        spec = torch.fft.rfft2(buf, out=spec) if spec.dtype == (1j * buf.new_zeros(())).dtype else torch.fft.rfft2(buf)
+        out = inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
+        self.work.give(("image", key), buf)
+        self.work.give(("spectrum", key), spec)
+        return out
 
 
 def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
