@@ -235,7 +235,7 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
     lines = ["# Glare on a 1080p frame: cost of a cached frame by stage, and the far field's error", "", header, "",
              f"Unit: one `torch.fft.rfft2` of a float32 {UNIT[0]}×{UNIT[1]} plane (issue 13's unit), median of 7, timed in "
              "each round right after the call; 'rfft2 padded' is one channel of the frame at the padded size of the "
-             "full-resolution convolution. 'convolve (full res.)' is the convolution as it was before the split, timed in "
+             "full-resolution convolution. 'convolve (full res.)' is the convolution without the split (full resolution, FFT size H + r, the kernel spectrum computed per call), timed in "
              "the same round. On this shared 2-core machine one call can take several times another: the best of the rounds "
              "(each column at its fastest, ratios of those) is the reproducible figure, the median what a loaded machine "
              "gives.", ""]
