@@ -17,9 +17,9 @@ ratio to the unit, timed in the same round right after the call:
 
 * **unit**: one ``torch.fft.rfft2`` of one float32 channel of 1440×2250 (the unit of issue 13's goal,
   282 units at filing), median of 7;
-* ``rfft2 padded ms``: one rfft2 of one channel at the padded size of today's full-resolution
-  convolution of the frame (``next_fast_len(H + 2r_y) × next_fast_len(W + 2r_x)``, the kernel cropped
-  to ``2H − 1 × 2W − 1``), for scale.
+* ``rfft2 padded ms``: one rfft2 of one channel at the padded size of the full-resolution
+  convolution of the frame (:func:`~torchglare.pipeline.convolve.padded_size`,
+  ``next_fast_len(H + r_y) × next_fast_len(W + r_x)``, the kernel cropped to ``2H − 1 × 2W − 1``), for scale.
 
 The convolution stage is also timed, in the same round, as it was before the split
 (``add_glare(stim, psf.kernels, mask)``: full resolution, kernel spectrum recomputed per call).
@@ -52,7 +52,8 @@ import torch
 
 from torchglare import Glare
 from torchglare.eye import Eye
-from torchglare.optics.czt import next_fast_len
+from torchglare.pipeline.convolve import padded_size
+import torchglare.pipeline.strided_sample as sampling
 from torchglare.pipeline.far_field import FarFieldConvolution
 from torchglare.pipeline.sources import add_glare
 from torchglare.response.colour import mix_channels
@@ -116,7 +117,7 @@ def _median_time(fn, repeats: int = 7) -> float:
 def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
     """Median seconds of one rfft2 of the goal's 1440×2250 plane and of one frame channel padded for ``m``."""
     ry, rx = min(m // 2, h - 1), min(m // 2, w - 1)
-    padded = (next_fast_len(h + 2 * ry), next_fast_len(w + 2 * rx))
+    padded = padded_size(h, w, ry, rx)
     unit_plane, frame_plane = torch.rand(*UNIT), torch.rand(h, w)
     unit = _median_time(lambda: torch.fft.rfft2(unit_plane))
     pad = _median_time(lambda: torch.fft.rfft2(frame_plane, s=padded), repeats=3)
@@ -141,6 +142,17 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
         return call(g, img.to(dtype), psf=p.to(dtype=dtype), threshold=info.threshold)[0].double()
 
     split, full32, full64 = display(psf, torch.float32), display(plain, torch.float32), display(plain, torch.float64)
+    # the cached frame as the module gives it (its automatic white from a strided subsample) against the float64
+    # full-resolution convolution with the white that every pixel gives (strided_sample off)
+    frame_out = call(module, img)[0].double()
+    whole = sampling.SAMPLE_PIXELS
+    sampling.SAMPLE_PIXELS = 1 << 62
+    try:
+        white_all = call(module, img)[1].ref_white
+    finally:
+        sampling.SAMPLE_PIXELS = whole
+    same["ref_white"] = white_all
+    truth_all = display(plain, torch.float64)
     stim, mask = _inputs(module, img, info)
     ours = add_glare(stim, psf, mask).double().sum((-2, -1))
     truth = add_glare(stim.double(), plain.to(dtype=torch.float64), mask.double()).sum((-2, -1))
@@ -153,7 +165,9 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
     out = {"split": (f"{used.split}, near field {near}" if isinstance(used, FarFieldConvolution)
                      else "none (full resolution)"),
            "energy": float(((ours - truth).abs() / src).max())}
-    for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64)):
+    out["white"], out["white_all"] = float(info.ref_white), float(white_all)
+    for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64),
+                         ("auto_vs_full64", frame_out, truth_all)):
         d = (x - ref).abs().amax(-3)
         out[f"max_{name}"] = float(d.max()) * 255
         out[f"over_{name}"] = int((d > 1 / 255).sum())
@@ -221,7 +235,7 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
     lines = ["# Glare on a 1080p frame: cost of a cached frame by stage, and the far field's error", "", header, "",
              f"Unit: one `torch.fft.rfft2` of a float32 {UNIT[0]}×{UNIT[1]} plane (issue 13's unit), median of 7, timed in "
              "each round right after the call; 'rfft2 padded' is one channel of the frame at the padded size of the "
-             "full-resolution convolution. 'convolve (full res.)' is the convolution as it was before the split, timed in "
+             "full-resolution convolution. 'convolve (full res.)' is the convolution without the split (full resolution, FFT size H + r, the kernel spectrum computed per call), timed in "
              "the same round. On this shared 2-core machine one call can take several times another: the best of the rounds "
              "(each column at its fastest, ratios of those) is the reproducible figure, the median what a loaded machine "
              "gives.", ""]
@@ -250,9 +264,12 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
         lines += ["", "Errors of the cached frame's output (max over pixels and RGB of |Δ display|, in 1/255 of display "
                   "white; pixels more than 1/255 off):", "",
                   "| against | max Δ ×255 | pixels > 1/255 |", "|---|---:|---:|",
-                  f"| full resolution, float32 (today's) | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
+                  f"| full resolution, float32 | {meta['max_vs_full32']:.3g} | {meta['over_vs_full32']} |",
                   f"| full resolution, float64 | {meta['max_vs_full64']:.3g} | {meta['over_vs_full64']} |",
-                  f"| (today's float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
+                  f"| (full resolution: float32 against float64) | {meta['max_full32_vs_full64']:.3g} | {meta['over_full32_vs_full64']} |",
+                  f"| full resolution, float64, reference white from every pixel ({meta['white_all']:.4g} cd/m²; the "
+                  f"cached frame's from a strided subsample: {meta['white']:.4g}) | {meta['max_auto_vs_full64']:.3g} | "
+                  f"{meta['over_auto_vs_full64']} |",
                   "", f"Energy of the convolution per channel against the full-resolution float64 one: max |Δ Σ| / Σ sources "
                   f"= {meta['energy']:.2g}.", ""]
     text = "\n".join(lines) + "\n"

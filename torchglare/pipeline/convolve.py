@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 
 from ..optics.czt import next_fast_len
+from .workspace import Workspace
 
-__all__ = ["fft_convolve", "KernelSpectrum"]
+__all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
+           "inverse_on_image"]
 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
@@ -18,12 +22,93 @@ def _check(image_shape: tuple, kernel_shape: tuple) -> None:
         raise ValueError(f"kernel has {kernel_shape[-3]} channels, the image {image_shape[-3]}")
 
 
+def padded_size(height: int, width: int, ry: int, rx: int) -> tuple[int, int]:
+    """The FFT size of a linear convolution of ``height × width`` images with a kernel of radii ``ry, rx``,
+    read only on the image: ``next_fast_len(H + r_y) × next_fast_len(W + r_x)``. A circular convolution
+    of length ``N ≥ H + r`` with the kernel wrapped (its centre at index 0) equals the linear one on
+    rows ``0 … H − 1``: the offsets that fold over, ``H − 1 − N ≥ −r − 1`` and beyond, fall outside the
+    kernel's support (half the ``H + 2r`` that returns the whole linear result)."""
+    return next_fast_len(height + ry), next_fast_len(width + rx)
+
+
+def wrapped_spectrum(kernel: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
+    """``rfft2`` at ``padded`` of a centred kernel with odd sides, its centre moved to index ``(0, 0)``
+    (negative offsets at the end of each axis): convolving with it returns the image in place.
+
+    Shape:
+        ``(*, 2r_y + 1, 2r_x + 1)`` → ``(*, P_y, P_x // 2 + 1)`` complex.
+    """
+    ry, rx = kernel.shape[-2] // 2, kernel.shape[-1] // 2
+    wrapped = kernel.new_zeros(*kernel.shape[:-2], *padded)
+    for ys, yk in ((slice(0, ry + 1), slice(ry, None)), (slice(padded[0] - ry, None), slice(0, ry))):
+        for xs, xk in ((slice(0, rx + 1), slice(rx, None)), (slice(padded[1] - rx, None), slice(0, rx))):
+            wrapped[..., ys, xs] = kernel[..., yk, xk]
+    return torch.fft.rfft2(wrapped)
+
+
+def padded_buffer(x: torch.Tensor, padded: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(buffer, view)``: a new ``(*, P_y, P_x)`` tensor whose margins beyond ``x``'s ``H × W`` are zero
+    and ``view`` its ``H × W`` corner, to be written by the caller (zeroing only the margins: one pass
+    over the buffer instead of ``F.pad``'s fill and copy)."""
+    h, w = x.shape[-2:]
+    buf = x.new_empty(*x.shape[:-2], *padded)
+    buf[..., h:, :].zero_()
+    buf[..., :h, w:].zero_()
+    return buf, buf[..., :h, :w]
+
+
+def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
+    """``torch.fft.rfft2(x, s=padded)`` (zeros after ``x``) with one pass to build the padded input."""
+    buf, view = padded_buffer(x, padded)
+    view.copy_(x)
+    return torch.fft.rfft2(buf)
+
+
+def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
+    """The ``height × width`` corner of ``irfft2(Σ spectrum·kernel, s=padded)`` over ``terms``, pairs
+    ``(spectrum, kernel)`` that broadcast (``kernel`` may be ``None``: 1). One image channel at a time:
+    its products, the inverse along the columns, then along the rows for the image's rows only, written
+    into its place of the result (a view of ``(*, H, P_x)``: nothing copied out). The channel stays in
+    cache between the passes (about 1.5× faster than batched calls on 2 cores), and equal channels give
+    bitwise equal results (a batched product rounds differently where its blocks start).
+    The first term's spectrum is overwritten unless it is in an autograd graph.
+
+    Shape:
+        each ``spectrum``: ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
+    """
+    terms = [(sp, k) for sp, k in terms]
+    lead = torch.broadcast_shapes(*(t.shape[:-2] for pair in terms for t in pair if t is not None))
+    grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad for pair in terms for t in pair)
+    full = [(torch.broadcast_to(sp, (*lead, *sp.shape[-2:])), None if k is None else torch.broadcast_to(k, (*lead, *k.shape[-2:])))
+            for sp, k in terms]
+    own = not grad and terms[0][0].shape[:-2] == lead  # the first spectrum is the caller's temporary, one plane per channel
+
+    def plane(idx) -> torch.Tensor:
+        (sp, k), rest = full[0], full[1:]
+        acc = sp[idx] if k is None else (sp[idx].mul_(k[idx]) if own else sp[idx] * k[idx])
+        for sp2, k2 in rest:
+            acc = (acc.addcmul_(sp2[idx], k2[idx]) if own else acc + sp2[idx] * k2[idx]) if k2 is not None \
+                else (acc.add_(sp2[idx]) if own else acc + sp2[idx])
+        return torch.fft.ifft(acc, dim=-2)[:height]
+
+    indices = list(itertools.product(*(range(n) for n in lead)))
+    if grad:
+        parts = [torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width] for idx in indices]
+        return torch.stack(parts).reshape(*lead, height, width)
+    real = terms[0][0].real.dtype
+    out = torch.empty(*lead, height, padded[1], dtype=real, device=terms[0][0].device)
+    for idx in indices:
+        torch.fft.irfft(plane(idx), n=padded[1], dim=-1, out=out[idx])
+    return out[..., :width]
+
+
 class KernelSpectrum:
     """A centred kernel's ``rfft2`` at the padded size of ``H × W`` images, computed once: calling it
     convolves an image as :func:`fft_convolve` does (one forward and one inverse FFT of the image).
 
     A kernel wider than ``2H − 1`` (``2W − 1``) is cropped to that first: the rest cannot reach the
-    image. ``nbytes`` is the memory the spectrum holds.
+    image. The FFT size is :func:`padded_size`'s ``H + r`` (the kernel wrapped, :func:`wrapped_spectrum`).
+    ``nbytes`` is the memory the spectrum holds.
 
     Shape:
         ``kernel``: ``(C, M, M)`` or ``(*B, C, M, M)`` (or ``(…, M_y, M_x)``, odd sides); call with
@@ -36,19 +121,31 @@ class KernelSpectrum:
         # kernel samples more than H − 1 rows (W − 1 columns) from the centre put no light on the image
         self.ry, self.rx = min(cy, self.height - 1), min(cx, self.width - 1)
         cropped = kernel[..., cy - self.ry : cy + self.ry + 1, cx - self.rx : cx + self.rx + 1]
-        self.padded = (next_fast_len(self.height + 2 * self.ry), next_fast_len(self.width + 2 * self.rx))
+        self.padded = padded_size(self.height, self.width, self.ry, self.rx)
         self.dtype, self.channels = kernel.dtype, kernel.shape[-3]
-        self.spectrum = torch.fft.rfft2(cropped, s=self.padded)
+        self.spectrum = wrapped_spectrum(cropped, self.padded)
+        self.work = Workspace()  # the padded image and its spectrum, reused between calls outside autograd graphs
 
     @property
     def nbytes(self) -> int:
-        return self.spectrum.numel() * self.spectrum.element_size()
+        return self.spectrum.numel() * self.spectrum.element_size() + self.work.nbytes
 
     def __call__(self, image: torch.Tensor) -> torch.Tensor:
         if image.shape[-2:] != (self.height, self.width):
             raise ValueError(f"this spectrum convolves {self.height}×{self.width} images, got {tuple(image.shape[-2:])}")
-        full = torch.fft.irfft2(torch.fft.rfft2(image, s=self.padded) * self.spectrum, s=self.padded)
-        return full[..., self.ry : self.ry + self.height, self.rx : self.rx + self.width]
+        if torch.is_grad_enabled() and (image.requires_grad or self.spectrum.requires_grad):
+            spec = padded_rfft2(image, self.padded)
+            return inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
+        key = (tuple(image.shape), image.dtype, image.device)
+        buf = self.work.take(("image", key), lambda: padded_buffer(image, self.padded)[0])
+        buf[..., : self.height, : self.width].copy_(image)  # the margins are still zero
+        shape = (*buf.shape[:-1], buf.shape[-1] // 2 + 1)
+        spec = self.work.take(("spectrum", key), lambda: torch.empty(shape, dtype=self.spectrum.dtype, device=image.device))
+        spec = torch.fft.rfft2(buf, out=spec) if spec.dtype == (1j * buf.new_zeros(())).dtype else torch.fft.rfft2(buf)
+        out = inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
+        self.work.give(("image", key), buf)
+        self.work.give(("spectrum", key), spec)
+        return out
 
 
 def fft_convolve(image: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
