@@ -86,6 +86,9 @@ def test_dim_scene_has_no_glare_and_bad_input_raises():
     assert torch.allclose(out[..., 0, 0], out[..., 24, 32])
     with pytest.raises(ValueError, match="NaN"):
         g(_scene(source=float("nan")))
+    for bad in (float("inf"), -float("inf")):  # one pass of aminmax finds both ends
+        with pytest.raises(ValueError, match="inf"):
+            g(_scene(source=bad))
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
         g(torch.ones(4, 8, 8))
     with pytest.raises(ValueError, match="field_of_view"):

@@ -102,7 +102,7 @@ def _check_image(image: torch.Tensor, check_finite: bool) -> None:
         raise ShapeError(f"image must be a linear RGB tensor of shape (B, 3, H, W) or (3, H, W), got {shape}")
     if not image.is_floating_point():
         raise ShapeError(f"image must be floating point, got {image.dtype}")
-    if check_finite and not bool(torch.isfinite(image).all()):
+    if check_finite and image.numel() and not bool(torch.isfinite(torch.stack(torch.aminmax(image))).all()):  # one pass
         raise ValueError("image holds NaN or inf values (pass check_finite=False to skip this check)")
 
 
