@@ -167,3 +167,29 @@ def test_settings_are_checked():
         Glare(0.5, sources="blobs")
     with pytest.raises(Exception, match="point_size"):
         Glare(0.5, sources="points", point_size=0)
+
+
+def test_stamped_and_convolved_points_agree(monkeypatch):
+    """A few points are stamped kernel by kernel, many go into one float64 convolution: the same glare."""
+    import torchglare.pipeline.sources as sources
+
+    g = torch.Generator().manual_seed(4)
+    y = _scene()
+    y[..., 60:70, 5:9] = 30.0  # a source that stays a pixel source (the rest convolved beside the stamps)
+    stim = (y.expand(1, 2, H, W) * (1 + 0.2 * torch.rand(1, 2, H, W, dtype=torch.float64, generator=g))).float()
+    kernel = _needle_kernel()
+    mask = (y >= 10.0).float()
+    points = PointSources(y, 10.0, 8)
+    assert points.count == 3 and points.stamp_size(M, 2) <= sources.STAMP_SAMPLES  # the 9×9 lamp and the 10×4 stay pixels
+    runs = {}
+    for budget in (sources.STAMP_SAMPLES, 0):
+        monkeypatch.setattr(sources, "STAMP_SAMPLES", budget)
+        runs[budget] = (add_glare(stim, kernel.float(), mask, points=points),
+                        add_glare(stim.double(), kernel, mask.double(), points=points))
+    (stamped32, stamped64), (convolved32, convolved64) = runs.values()
+    assert torch.allclose(stamped64, convolved64, rtol=1e-10, atol=1e-12)  # float64: the same glare
+    assert stamped32.dtype == convolved32.dtype == torch.float32
+    # float32: the rest's convolution's round-off only (the points' light is float64 on both paths)
+    scale = 1e-7 * float((stim.double() * mask).sum())
+    for got in (stamped32, convolved32):
+        assert float((got.double() - stamped64).abs().max()) < scale

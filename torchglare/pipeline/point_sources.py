@@ -114,44 +114,77 @@ class PointSources:
         self.splat = (rows, cols, torch.stack([(1 - fy) * (1 - fx), (1 - fy) * fx, fy * (1 - fx), fy * fx]))
 
     def collapse(self, sources: torch.Tensor, kernels: torch.Tensor):
-        """``(rest, points, near)``: the sources without the compact ones; the compact ones' light on
-        their centroids (float64: a float32 FFT's round-off, relative to these concentrated peaks, would
-        reach the dark pixels); and ``(b·K) ⊛ (S − P)``. The glare is ``K ⊛ rest + K ⊛ points + near``.
-        Without compact sources: ``(sources, None, None)``.
+        """``(rest, share, near)``: the sources without the compact ones; each compact one's light on the
+        four pixels around its centroid, ``(4, n, C)`` float64 (:meth:`light_image` and :meth:`stamp` turn it
+        into ``P`` and ``K ⊛ P``); and ``(b·K) ⊛ (S − P)`` as ``(index, values)`` pairs for :meth:`add`.
+        The glare is ``K ⊛ rest + K ⊛ P + near``. Without compact sources: ``(sources, None, None)``.
 
         Shape:
             ``sources``: ``(B, C, H, W)``; ``kernels``: ``(C, M, M)`` or per image ``(B, C, M, M)`` (their
-            central ``(2·reach + 1)²`` samples are used); outputs ``(B, C, H, W)``.
+            central ``(2·reach + 1)²`` samples are used).
         """
         if self.count == 0:
             return sources, None, None
-        b, c, h, w = sources.shape
+        c = sources.shape[1]
         values = sources[self.batch, :, self.rows, self.cols]  # (K, C)
         flux = sources.new_zeros(self.count, c, dtype=torch.float64).index_add(0, self.owner, values.to(torch.float64))
-        rows, cols, split = self.splat
-        share = split[..., None] * flux  # (4, n, C)
+        share = self.splat[2][..., None] * flux  # (4, n, C)
         last = sources.permute(0, 2, 3, 1)  # (B, H, W, C): one index per pixel, the channels along
         rest = last.index_put((self.batch, self.rows, self.cols), torch.zeros_like(values)).permute(0, 3, 1, 2)
-        image = self.image.expand(4, self.count)
-        points = sources.new_zeros(b, h, w, c, dtype=torch.float64).index_put(
-            (image.reshape(-1), rows.reshape(-1), cols.reshape(-1)), share.reshape(-1, c), accumulate=True)
-        pad, hp, wp = self._canvas()
-        near = sources.new_zeros(b * hp * wp, c, dtype=torch.float64)  # margins hold every tile: no bounds checks
-        for g in torch.unique(self.group).tolist():
-            self._near(near, g, values.to(torch.float64), share, kernels)
-        near = near.view(b, hp, wp, c)[:, pad : pad + h, pad : pad + w]
-        return rest, points.permute(0, 3, 1, 2), near.permute(0, 3, 1, 2).to(sources.dtype)
+        near = [self._near(g, values.to(torch.float64), share, kernels) for g in torch.unique(self.group).tolist()]
+        return rest, share, near
 
-    def _canvas(self) -> tuple[int, int, int]:
-        """``(margin, rows, columns)`` of the canvas the tiles are added on: ``reach`` before the image, and
-        after it ``reach`` plus the largest tile's box (a source smaller than its group's side)."""
-        h, w = self.shape[1:]
-        extra = 2 * self.reach + 2 ** int(self.group.max()) + 1
-        return self.reach, h + extra, w + extra
+    def light_image(self, share: torch.Tensor, channels: int) -> torch.Tensor:
+        """``P``: the compact sources' light on their centroids, ``(B, C, H, W)`` float64."""
+        b, h, w = self.shape
+        rows, cols, _ = self.splat
+        flat = ((self.image_index() * h + rows) * w + cols).reshape(-1)
+        out = share.new_zeros(b * h * w, channels).index_add_(0, flat, share.reshape(-1, channels))
+        return out.view(b, h, w, channels).permute(0, 3, 1, 2)
 
-    def _near(self, near, group: int, values, share, kernels) -> None:
-        """Add ``(b·K) ⊛ (S − P)`` of the sources of one size group to the canvas ``near`` (flat, margins of
-        ``reach``), each by a float64 FFT on its own tile."""
+    def image_index(self) -> torch.Tensor:
+        """``(4, n)``: the image of each of the four splat pixels of each source."""
+        return self.image.expand(4, self.count)
+
+    def stamp_size(self, kernel_side: int, channels: int) -> int:
+        """Samples :meth:`stamp` handles at once for kernels ``kernel_side`` wide (its cost, and its memory)."""
+        return 4 * self.count * channels * kernel_side**2
+
+    def stamp(self, share: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
+        """``K ⊛ P`` by adding a kernel per splat pixel (float64, no FFT and no round-off beyond the adds;
+        cheaper than a convolution for a few points). ``kernels``: ``(C, M, M)`` or per image ``(B, C, M, M)``.
+
+        Shape:
+            ``(B, C, H, W)`` float64.
+        """
+        b, h, w = self.shape
+        c, m = kernels.shape[-3], kernels.shape[-1]
+        rows, cols, _ = self.splat
+        img = self.image_index().reshape(-1)
+        off = torch.arange(m, device=share.device) - m // 2
+        ty, tx = rows.reshape(-1, 1) + off, cols.reshape(-1, 1) + off  # (4n, M): the rows and columns reached
+        inside = ((ty >= 0) & (ty < h))[:, :, None] & ((tx >= 0) & (tx < w))[:, None, :]
+        k = kernels.to(torch.float64)
+        k = k[img] if k.ndim == 4 else k.expand(img.numel(), c, m, m)
+        parts = (share.reshape(-1, c)[:, :, None, None] * k).permute(0, 2, 3, 1)  # (4n, M, M, C)
+        flat = (img[:, None, None] * h + ty[:, :, None]) * w + tx[:, None, :]
+        out = share.new_zeros(b * h * w, c).index_add_(0, flat[inside], parts[inside])
+        return out.view(b, h, w, c).permute(0, 3, 1, 2)
+
+    @staticmethod
+    def add(spread: torch.Tensor, near) -> torch.Tensor:
+        """``spread + near``, a new tensor (``spread``: ``(B, C, H, W)``)."""
+        b, c = spread.shape[:2]
+        image = torch.cat([i for (i, _), _ in near])
+        pixel = torch.cat([p for (_, p), _ in near])
+        values = torch.cat([v for _, v in near]).to(spread.dtype)
+        channels = torch.arange(c, device=spread.device)
+        flat = spread.reshape(b, c, -1).index_put((image[:, None], channels, pixel[:, None]), values, accumulate=True)
+        return flat.view(spread.shape)
+
+    def _near(self, group: int, values, share, kernels):
+        """``(b·K) ⊛ (S − P)`` of the sources of one size group, each by a float64 FFT on its own tile:
+        ``((image, pixel), values)`` of the tiles' samples that fall on the image, values ``(K, C)``."""
         r1, r2 = blend_radii(2**group)
         blended = _blended(kernels, r1, r2)
         r2 = blended.shape[-1] // 2
@@ -170,8 +203,10 @@ class PointSources:
         tile.index_add_(0, ((who * t + rows[:, chosen] - top + r2) * t + cols[:, chosen] - left + r2).reshape(-1),
                         -share[:, chosen].reshape(-1, c))
         spread = _tile_convolve(tile.view(n, t, t, c).permute(0, 3, 1, 2), blended)  # (n, C, t, t): all of it
-        pad, hp, wp = self._canvas()
-        span = torch.arange(t, device=values.device) - r2 + pad
-        origin = (self.image[chosen] * hp + top) * wp + left  # each tile's first pixel on the canvas
-        where = origin[:, None, None] + span[None, :, None] * wp + span[None, None, :]
-        near.index_add_(0, where.reshape(-1), spread.permute(0, 2, 3, 1).reshape(-1, c))
+        h, w = self.shape[1:]
+        span = torch.arange(t, device=values.device) - r2
+        ty = (top[:, None] + span)[:, :, None].expand(n, t, t)
+        tx = (left[:, None] + span)[:, None, :].expand(n, t, t)
+        inside = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
+        img = self.image[chosen][:, None, None].expand(n, t, t)
+        return (img[inside], (ty * w + tx)[inside]), spread.permute(0, 2, 3, 1)[inside]

@@ -16,6 +16,8 @@ from .far_field import FarFieldConvolution, choose_split, tail_slope
 from .near_field import bright_level
 from .support import source_support
 
+STAMP_SAMPLES = 2**23  # points stamped kernel by kernel up to this many kernel samples, else convolved
+
 __all__ = ["add_glare", "prepare_convolution", "source_support", "clamp_unit"]
 
 
@@ -84,27 +86,37 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
     sources = stimulus * weight if gain is None else stimulus * (weight * gain)
     near = None
     if points is not None:
-        sources, moved, near = points.collapse(sources, torch.cat([_centre(t, points.reach) for t in owners], dim=-3))
-    # with points, one float64 convolution of all the light: a float32 FFT's round-off, relative to the
-    # points' concentrated peaks, would reach the dark pixels (PointSources.collapse)
-    work = stimulus.dtype if near is None else torch.float64
+        sources, share, near = points.collapse(sources, torch.cat([_centre(t, points.reach) for t in owners], dim=-3))
+    # the points' concentrated light in float64: a float32 FFT's round-off, relative to their peaks, would
+    # reach the dark pixels (2-5/255 on RandomGlare's highlights, -0.4 cd/m² on the demo's road). A few
+    # points are stamped kernel by kernel, the rest of the light convolved as without points; many
+    # points go with the rest into one float64 convolution.
+    stamped = near is not None and points.stamp_size(shape[-1], shape[-3]) <= STAMP_SAMPLES
+    work = stimulus.dtype if near is None or stamped else torch.float64
 
     def prepare():
         k = psf.kernels if psf is not None else kernels
         return prepare_convolution(k.to(dtype=work, device=stimulus.device), h, w, smooth)
 
-    if cache is None or any(t.requires_grad for t in owners):
-        convolve = prepare()
+    def convolved(light):
+        if cache is None or any(t.requires_grad for t in owners):
+            convolve = prepare()
+        else:
+            convolve = cache.get(owners, (h, w, work, stimulus.device, smooth), prepare)
+        if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
+            return convolve(light, bright_level(stimulus.to(work)))
+        return convolve(light)
+
+    if near is None:
+        spread = convolved(sources)
     else:
-        convolve = cache.get(owners, (h, w, work, stimulus.device, smooth), prepare)
-    if near is not None:
-        sources = moved + sources.to(work)
-    if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
-        spread = convolve(sources, bright_level(stimulus.to(work)))
-    else:
-        spread = convolve(sources)
-    if near is not None:
-        spread = (spread + near).to(stimulus.dtype)
+        if stamped:
+            spread = points.stamp(share, psf.kernels if psf is not None else kernels)
+            if bool((sources != 0).any()):
+                spread = spread + convolved(sources)
+        else:
+            spread = convolved(sources.to(work) + points.light_image(share, shape[-3]))
+        spread = points.add(spread, near).to(stimulus.dtype)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
     return torch.addcmul(spread, stimulus, 1.0 - weight)  # one pass, no full-size temporary
