@@ -13,8 +13,10 @@ so inside ``r₁`` the glare is the exact convolution of the source's pixels, be
 pattern of a point carrying the source's light, needles unaveraged. The sources are grouped by size
 (bounding-box side up to 1, 2, 4, 8, … pixels); a group of side ``s`` has ``r₁ = ⌈s/2⌉ + 1`` and
 ``r₂ = 2r₁`` (:func:`blend_radii`). Each channel's total is unchanged (``Σ P = Σ S``). ``K ⊛ P`` is
-convolved by the caller (:func:`~torchglare.pipeline.add_glare`, in float64); ``(b·K) ⊛ (S − P)``,
-nonzero within ``r₂`` of a compact source only, in float64 on one tile per source.
+made in float64 by the caller (:func:`~torchglare.pipeline.add_glare`): a few points stamped kernel by
+kernel (:meth:`PointSources.stamp`), many convolved with the rest of the light; ``(b·K) ⊛ (S − P)``,
+nonzero within ``r₂`` of a compact source only, in float64 on one tile per source. The components are
+found on the CPU (:mod:`scipy.ndimage`): a GPU image's luminance is copied to the host once per call.
 
 Differentiable in the light (the centroids and the labels are held fixed for a call).
 """
