@@ -193,3 +193,15 @@ def test_stamped_and_convolved_points_agree(monkeypatch):
     scale = 1e-7 * float((stim.double() * mask).sum())
     for got in (stamped32, convolved32):
         assert float((got.double() - stamped64).abs().max()) < scale
+
+
+def test_a_batch_is_each_image_on_its_own():
+    y1 = _scene()
+    y2 = torch.full((1, 1, H, W), 0.01, dtype=torch.float64)
+    y2[..., 5:7, 60:66] = 300.0
+    y2[..., 40, 20] = 2e3
+    kernel = _needle_kernel(1)
+    alone = [add_glare(y, kernel, (y >= 10).double(), points=PointSources(y, 10.0, 16)) for y in (y1, y2)]
+    both = torch.cat([y1, y2])
+    together = add_glare(both, kernel, (both >= 10).double(), points=PointSources(both, 10.0, 16))
+    assert torch.allclose(together, torch.cat(alone), rtol=1e-12, atol=1e-12)
