@@ -104,7 +104,7 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
         else:
             convolve = cache.get(owners, (h, w, work, stimulus.device, smooth), prepare)
         if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
-            return convolve(light, bright_level(stimulus.to(work)))
+            return convolve(light, bright_level(stimulus).to(work))  # the level from a subsample: no full-frame copy
         return convolve(light)
 
     if near is None:
