@@ -74,6 +74,20 @@ def test_tent_splat_and_interpolation_are_adjoint_and_keep_light():
         assert torch.isclose(w.sum(), torch.tensor(1.0, dtype=torch.float64))
 
 
+def test_interpolation_added_in_place_equals_interpolate_and_add():
+    """The frame's path (columns on the coarse rows, then each block row added from two coarse rows)
+    against ``F.interpolate``'s bilinear: a weight or node offset off by one would move the far field."""
+    g = torch.Generator().manual_seed(3)
+    for s in (2, 4, 8):
+        for dtype in (torch.float64, torch.float32):
+            y = torch.rand(2, 3, 6, 9, dtype=dtype, generator=g)
+            y[0, 1, 0, 0] = y[1, 2, -1, -1] = 40.0  # ghost nodes at the corners
+            base = torch.rand(2, 3, 4 * s, 7 * s, dtype=dtype, generator=g)
+            ref = base + ff._interpolate(y, ff._tent(s, dtype, None))
+            got = ff._add_interpolated(base.clone(), y, s)
+            assert torch.allclose(got, ref, rtol=1e-6 if dtype == torch.float32 else 1e-14, atol=0)
+
+
 def test_float32_splat_by_one_convolution_matches_the_separable_splat():
     """The float32 splat (one strided conv2d with the tents' outer product) against the float64 one by two
     matrix products: a wrong offset of the taps or of the padding moves light between nodes."""

@@ -10,7 +10,7 @@ from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
 __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
-           "inverse_on_image"]
+           "rfft2_planes", "inverse_on_image"]
 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
@@ -57,11 +57,31 @@ def padded_buffer(x: torch.Tensor, padded: tuple[int, int]) -> tuple[torch.Tenso
     return buf, buf[..., :h, :w]
 
 
+def rfft2_planes(x: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """``torch.fft.rfft2(x)`` one ``(H, W)`` plane at a time, into ``out`` if given (its ``(*, H, W // 2 + 1)``
+    complex buffer). On the CPU a batched call is about 1.9× slower than its planes one by one on 2 cores
+    (pocketfft's column pass then strides across the whole batch); in an autograd graph, elsewhere, or
+    for a single plane, the batched call.
+
+    Shape:
+        ``(*, H, W)`` real → ``(*, H, W // 2 + 1)`` complex.
+    """
+    planes = x.shape[:-2].numel()
+    if x.device.type != "cpu" or planes <= 1 or (torch.is_grad_enabled() and x.requires_grad):
+        return torch.fft.rfft2(x) if out is None else torch.fft.rfft2(x, out=out)
+    if out is None:
+        out = torch.empty(*x.shape[:-1], x.shape[-1] // 2 + 1, dtype=(1j * x.new_zeros(())).dtype, device=x.device)
+    flat_x, flat_out = x.reshape(planes, *x.shape[-2:]), out.view(planes, *out.shape[-2:])
+    for i in range(planes):
+        torch.fft.rfft2(flat_x[i], out=flat_out[i])
+    return out
+
+
 def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     """``torch.fft.rfft2(x, s=padded)`` (zeros after ``x``) with one pass to build the padded input."""
     buf, view = padded_buffer(x, padded)
     view.copy_(x)
-    return torch.fft.rfft2(buf)
+    return rfft2_planes(buf)
 
 
 def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
@@ -89,7 +109,9 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) ->
         for sp2, k2 in rest:
             acc = (acc.addcmul_(sp2[idx], k2[idx]) if own else acc + sp2[idx] * k2[idx]) if k2 is not None \
                 else (acc.add_(sp2[idx]) if own else acc + sp2[idx])
-        return torch.fft.ifft(acc, dim=-2)[:height]
+        # the column transform returns its result column-major: the row transform reads the image's
+        # rows 1.2× faster from a contiguous copy of them
+        return torch.fft.ifft(acc, dim=-2)[:height].contiguous()
 
     indices = list(itertools.product(*(range(n) for n in lead)))
     if grad:
@@ -141,7 +163,7 @@ class KernelSpectrum:
         buf[..., : self.height, : self.width].copy_(image)  # the margins are still zero
         shape = (*buf.shape[:-1], buf.shape[-1] // 2 + 1)
         spec = self.work.take(("spectrum", key), lambda: torch.empty(shape, dtype=self.spectrum.dtype, device=image.device))
-        spec = torch.fft.rfft2(buf, out=spec) if spec.dtype == (1j * buf.new_zeros(())).dtype else torch.fft.rfft2(buf)
+        spec = rfft2_planes(buf, spec) if spec.dtype == (1j * buf.new_zeros(())).dtype else rfft2_planes(buf)
         out = inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
         self.work.give(("image", key), buf)
         self.work.give(("spectrum", key), spec)

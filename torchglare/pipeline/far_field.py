@@ -173,6 +173,39 @@ def _interpolate(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     return x[:, 0, s : s * (hn - 1), s : s * (wn - 1)].unflatten(0, lead)  # a view: nothing copied
 
 
+def _interpolation_weights(s: int) -> list[tuple[int, float, float]]:
+    """Per pixel ``k`` of a block of ``s``: ``(j, a, b)``, its value ``a·y[j] + b·y[j + 1]`` from the nodes
+    ``j, j + 1`` counted from the block's lower neighbour (0: the lower and the block's own node, 1: its
+    own and the upper one) — :func:`_interpolate`'s weights, from ``F.interpolate``'s half-pixel mapping."""
+    out = []
+    for k in range(s):
+        frac = (k + 0.5) / s + (0.5 if 2 * k < s else -0.5)
+        out.append((0 if 2 * k < s else 1, 1.0 - frac, frac))
+    return out
+
+
+def _add_interpolated(out: torch.Tensor, y: torch.Tensor, s: int) -> torch.Tensor:
+    """``out += _interpolate(y)`` in place, for ``out`` of exactly ``s·n × s·m`` pixels: the columns
+    interpolated on the coarse rows first (a small temporary), then each of the ``s`` pixel rows of a
+    block added from two coarse rows, whole image rows at a time — two passes over ``out`` and no
+    full-size temporary (``F.interpolate`` and an add: 2.8× slower on one core).
+
+    Shape:
+        ``out``: ``(*, s·n, s·m)``; ``y``: ``(*, n + 2, m + 2)``.
+    """
+    lead, (hn, wn) = y.shape[:-2], y.shape[-2:]
+    n, m = hn - 2, wn - 2
+    weights = _interpolation_weights(s)
+    cols = y.new_empty(*lead, hn, m, s)
+    for k, (j, a, b) in enumerate(weights):
+        torch.add(y[..., j : j + m] * a, y[..., j + 1 : j + 1 + m], alpha=b, out=cols[..., k])
+    cols = cols.view(*lead, hn, m * s)
+    rows = out.view(*out.shape[:-2], n, s, m * s)
+    for k, (j, a, b) in enumerate(weights):
+        rows[..., k, :].add_(cols[..., j : j + n, :], alpha=a).add_(cols[..., j + 1 : j + 1 + n, :], alpha=b)
+    return out
+
+
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
     """``K_c[D] = Σ_d t(d)·K(s·D + d) / s²`` (tent ``t`` of half-width s), ``D ∈ [−R_y, R_y] × [−R_x, R_x]``,
     ``R = c//s + 1`` per axis (``c`` the kernel's centre): ``s²·Σ K_c = Σ K`` exactly (the tents are a
@@ -275,5 +308,10 @@ class FarFieldConvolution:
         # Σ_p S(p)·A(p) per image and channel, one pass (a batched dot product, no full-size temporary)
         target = torch.linalg.vecdot(sources.flatten(-2), self.on_image.to(sources.dtype).flatten(-2))[..., None, None].double()
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
-        far = _interpolate(coarse * scale.to(sources.dtype), self.tent.to(sources.dtype))[..., : self.height, : self.width]
-        return self.near(sources, level).add_(far)
+        coarse = coarse * scale.to(sources.dtype)
+        near = self.near(sources, level)
+        s = self.split.factor
+        if (self.rows, self.cols) == (self.height, self.width) and not (
+                torch.is_grad_enabled() and (near.requires_grad or coarse.requires_grad)):
+            return _add_interpolated(near, coarse, s)
+        return near.add_(_interpolate(coarse, self.tent.to(sources.dtype))[..., : self.height, : self.width])

@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
-from .convolve import KernelSpectrum, inverse_on_image, padded_buffer, wrapped_spectrum
+from .convolve import KernelSpectrum, inverse_on_image, padded_buffer, rfft2_planes, wrapped_spectrum
 from .workspace import Workspace
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
@@ -127,7 +127,7 @@ class NearField:
         out = []
         for name, part in (("dim spectrum", dim), ("bright spectrum", bright)):
             buf = self.work.take((name, shape, cdtype, dim.device), lambda: torch.empty(shape, dtype=cdtype, device=dim.device))
-            out.append(torch.fft.rfft2(part, out=buf))
+            out.append(rfft2_planes(part, buf))
         return out[0], out[1]
 
     def _give_back(self, sources: torch.Tensor, buffers) -> None:
