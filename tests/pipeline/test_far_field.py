@@ -84,8 +84,13 @@ def test_interpolation_added_in_place_equals_interpolate_and_add():
             y[0, 1, 0, 0] = y[1, 2, -1, -1] = 40.0  # ghost nodes at the corners
             base = torch.rand(2, 3, 4 * s, 7 * s, dtype=dtype, generator=g)
             ref = base + ff._interpolate(y, ff._tent(s, dtype, None))
-            got = ff._add_interpolated(base.clone(), y, s)
-            assert torch.allclose(got, ref, rtol=1e-6 if dtype == torch.float32 else 1e-14, atol=0)
+            add = ff._interpolated_adder(y, s)
+            got, same = torch.empty_like(base), base.clone()
+            for idx in ((i, c) for i in range(2) for c in range(3)):
+                add(idx, got[idx], base[idx])
+                add(idx, same[idx], same[idx])  # in place: out is the image
+            for x in (got, same):
+                assert torch.allclose(x, ref, rtol=1e-6 if dtype == torch.float32 else 1e-14, atol=0)
 
 
 def test_float32_splat_by_one_convolution_matches_the_separable_splat():
@@ -142,6 +147,25 @@ def test_multires_matches_the_full_resolution_convolution(dtype):
     assert float(err.max()) < 0.03
     point = (slice(1, 2), slice(None), slice(H // 2 - 5, H // 2 + 6), slice(W // 3 - 5, W // 3 + 6))
     assert float(err[point].max()) < 1e-5
+
+
+def test_far_field_added_in_the_inverse_equals_the_padded_path():
+    """Frames of whole blocks add the far field in the near field's inverse (one pass); others pad to
+    whole blocks and add it afterwards: the two give the same result on the same image."""
+    k = _kernel(2 * W - 1)
+    x = _sources(H, W)
+    whole = ff.FarFieldConvolution(k, H, W, SPLIT)(x)
+    cut = ff.FarFieldConvolution(k, H - 1, W - 1, SPLIT)(x[..., : H - 1, : W - 1])  # not whole blocks: padded
+    ref = fft_convolve(x[..., : H - 1, : W - 1], k)
+    ref_whole = fft_convolve(x, k)
+    assert float(((whole - ref_whole).abs() / ref_whole).max()) < 0.03
+    assert float(((cut - ref).abs() / ref).max()) < 0.03
+    with torch.no_grad():  # the hook is the path outside autograd graphs; with a graph, the padded one
+        op = ff.FarFieldConvolution(k, H, W, SPLIT)
+        hooked = op(x)
+    plain = op.near(x).add_(op.far_field(x) * (hooked - op.near(x)).sum((-2, -1), keepdim=True)
+                            / op.far_field(x).sum((-2, -1), keepdim=True))
+    assert torch.allclose(hooked, plain, rtol=1e-12, atol=1e-15)
 
 
 def test_a_bug_in_the_far_field_would_show():

@@ -84,14 +84,18 @@ def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     return rfft2_planes(buf)
 
 
-def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
+def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, add=None) -> torch.Tensor:
     """The ``height × width`` corner of ``irfft2(Σ spectrum·kernel, s=padded)`` over ``terms``, pairs
     ``(spectrum, kernel)`` that broadcast (``kernel`` may be ``None``: 1). One image channel at a time:
-    its products, the inverse along the columns, then along the rows for the image's rows only, written
-    into its place of the result (a view of ``(*, H, P_x)``: nothing copied out). The channel stays in
-    cache between the passes (about 1.5× faster than batched calls on 2 cores), and equal channels give
-    bitwise equal results (a batched product rounds differently where its blocks start).
+    its products, the inverse along the columns, then along the rows for the image's rows only, then
+    written into its place of the (contiguous) result. The channel stays in cache between the passes
+    (about 1.5× faster than batched calls on 2 cores), and equal channels give bitwise equal results (a
+    batched product rounds differently where its blocks start).
     The first term's spectrum is overwritten unless it is in an autograd graph.
+
+    ``add``: ``None``, or ``add(idx, out, plane)`` writing ``plane`` plus whatever the caller adds into
+    ``out`` (both ``(H, W)``; ``idx`` the channel's leading indices), so that the copy into the result
+    and the caller's sum are one pass; outside autograd graphs only.
 
     Shape:
         each ``spectrum``: ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
@@ -115,13 +119,19 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int) ->
 
     indices = list(itertools.product(*(range(n) for n in lead)))
     if grad:
+        if add is not None:
+            raise ValueError("inverse_on_image: add is for calls outside autograd graphs")
         parts = [torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width] for idx in indices]
         return torch.stack(parts).reshape(*lead, height, width)
     real = terms[0][0].real.dtype
-    out = torch.empty(*lead, height, padded[1], dtype=real, device=terms[0][0].device)
+    out = torch.empty(*lead, height, width, dtype=real, device=terms[0][0].device)
     for idx in indices:
-        torch.fft.irfft(plane(idx), n=padded[1], dim=-1, out=out[idx])
-    return out[..., :width]
+        image = torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width]
+        if add is None:
+            out[idx].copy_(image)
+        else:
+            add(idx, out[idx], image)
+    return out
 
 
 class KernelSpectrum:

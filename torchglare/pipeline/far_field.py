@@ -184,26 +184,31 @@ def _interpolation_weights(s: int) -> list[tuple[int, float, float]]:
     return out
 
 
-def _add_interpolated(out: torch.Tensor, y: torch.Tensor, s: int) -> torch.Tensor:
-    """``out += _interpolate(y)`` in place, for ``out`` of exactly ``s·n × s·m`` pixels: the columns
-    interpolated on the coarse rows first (a small temporary), then each of the ``s`` pixel rows of a
-    block added from two coarse rows, whole image rows at a time — two passes over ``out`` and no
-    full-size temporary (``F.interpolate`` and an add: 2.8× slower on one core).
+def _interpolated_adder(y: torch.Tensor, s: int):
+    """``add(idx, out, image)``: ``out = image + _interpolate(y)[idx]`` for images of exactly ``s·n × s·m``
+    pixels (:func:`~torchglare.pipeline.convolve.inverse_on_image`'s hook; ``out`` may be ``image``): the
+    channel's columns interpolated on the coarse rows first (a small temporary), then each of the ``s``
+    pixel rows of a block from two coarse rows, whole image rows at a time, added to the image's in the
+    pass that writes them (``F.interpolate`` and an add: 2.8× slower on one core, and a full-size temporary).
 
     Shape:
-        ``out``: ``(*, s·n, s·m)``; ``y``: ``(*, n + 2, m + 2)``.
+        ``y``: ``(*, n + 2, m + 2)``; ``out``, ``image``: ``(s·n, s·m)``.
     """
-    lead, (hn, wn) = y.shape[:-2], y.shape[-2:]
-    n, m = hn - 2, wn - 2
+    n, m = y.shape[-2] - 2, y.shape[-1] - 2
     weights = _interpolation_weights(s)
-    cols = y.new_empty(*lead, hn, m, s)
-    for k, (j, a, b) in enumerate(weights):
-        torch.add(y[..., j : j + m] * a, y[..., j + 1 : j + 1 + m], alpha=b, out=cols[..., k])
-    cols = cols.view(*lead, hn, m * s)
-    rows = out.view(*out.shape[:-2], n, s, m * s)
-    for k, (j, a, b) in enumerate(weights):
-        rows[..., k, :].add_(cols[..., j : j + n, :], alpha=a).add_(cols[..., j + 1 : j + 1 + n, :], alpha=b)
-    return out
+
+    def add(idx, out: torch.Tensor, image: torch.Tensor) -> None:
+        yc = y[idx]
+        cols = yc.new_empty(n + 2, m, s)
+        for k, (j, a, b) in enumerate(weights):
+            torch.add(yc[:, j : j + m] * a, yc[:, j + 1 : j + 1 + m], alpha=b, out=cols[..., k])
+        cols = cols.view(n + 2, m * s)
+        rows, src = out.view(n, s, m * s), image.view(n, s, m * s) if image.is_contiguous() else image.unflatten(0, (n, s))
+        for k, (j, a, b) in enumerate(weights):
+            far = torch.add(cols[j : j + n] * a, cols[j + 1 : j + 1 + n], alpha=b)  # (n, s·m): a 1/s of the image
+            torch.add(src[:, k], far, out=rows[:, k])
+
+    return add
 
 
 def _coarse_kernel(far: torch.Tensor, s: int) -> torch.Tensor:
@@ -309,9 +314,8 @@ class FarFieldConvolution:
         target = torch.linalg.vecdot(sources.flatten(-2), self.on_image.to(sources.dtype).flatten(-2))[..., None, None].double()
         scale = torch.where(got != 0, target / torch.where(got != 0, got, torch.ones_like(got)), torch.ones_like(got))
         coarse = coarse * scale.to(sources.dtype)
-        near = self.near(sources, level)
-        s = self.split.factor
         if (self.rows, self.cols) == (self.height, self.width) and not (
-                torch.is_grad_enabled() and (near.requires_grad or coarse.requires_grad)):
-            return _add_interpolated(near, coarse, s)
-        return near.add_(_interpolate(coarse, self.tent.to(sources.dtype))[..., : self.height, : self.width])
+                torch.is_grad_enabled() and (sources.requires_grad or coarse.requires_grad)):
+            return self.near(sources, level, _interpolated_adder(coarse, self.split.factor))
+        far = _interpolate(coarse, self.tent.to(sources.dtype))[..., : self.height, : self.width]
+        return self.near(sources, level).add_(far)

@@ -24,6 +24,8 @@ full-resolution convolution.
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 import torch.nn.functional as F
 
@@ -87,17 +89,25 @@ class NearField:
         return (self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near64))
                 + self.work.nbytes)
 
-    def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None) -> torch.Tensor:
-        """``level``: ``L`` (:func:`bright_level`, ``(*B, C, 1, 1)``); ``None``: from ``sources`` themselves."""
-        if self.full64 is not None:
-            return self.full64(sources.to(torch.float64)).to(sources.dtype)
-        level = bright_level(sources) if level is None else level
-        parts = self._parts(sources, level)
-        tiles = self._tiles(parts[1])
-        if tiles.shape[0] * self.tile_fft**2 > MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
+    def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None, add=None) -> torch.Tensor:
+        """``level``: ``L`` (:func:`bright_level`, ``(*B, C, 1, 1)``); ``None``: from ``sources`` themselves.
+        ``add``: :func:`~torchglare.pipeline.convolve.inverse_on_image`'s hook (outside autograd graphs),
+        applied to every channel of the result."""
+        if self.full64 is None:
+            level = bright_level(sources) if level is None else level
+            graph = torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad)
+            tiles = self._bright_tiles(sources, level)
+            if tiles.shape[0] * self.tile_fft**2 <= MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
+                if graph:
+                    return self.split(sources, level, tiles, add=add)
+                return self._add_core(self._by_plane(sources, level, add), sources, level, tiles)
             self.full64 = KernelSpectrum(self._near64, self.height, self.width)
-            return self.full64(sources.to(torch.float64)).to(sources.dtype)
-        return self.split(sources, level, tiles, parts)
+        out = self.full64(sources.to(torch.float64)).to(sources.dtype)
+        if add is not None:
+            flat = out.view(-1, *out.shape[-2:])
+            for i, idx in enumerate(itertools.product(*(range(n) for n in out.shape[:-2]))):
+                add(idx, flat[i], flat[i])
+        return out
 
     def _parts(self, sources: torch.Tensor, level: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(S_dim, S_bright)`` written straight into the FFT's zero-padded inputs (``(*B, C, P_y, P_x)``;
@@ -141,6 +151,88 @@ class NearField:
         for name, spec in (("dim spectrum", dspec), ("bright spectrum", bspec)):
             self.work.give((name, tuple(spec.shape), spec.dtype, spec.device), spec)
 
+    def _by_plane(self, sources: torch.Tensor, level: torch.Tensor, add=None) -> torch.Tensor:
+        """``S_dim ⊛ K + S_bright ⊛ K_ring`` outside autograd graphs, one channel at a time from its parts to
+        its place in the result: each plane's two padded parts (two buffers of :attr:`work`, their margins
+        zero), their spectra, product and inverse (:func:`~torchglare.pipeline.convolve.inverse_on_image`'s
+        steps). Per plane the temporaries (11 MB for 1080p) are below glibc's mmap threshold, so they are
+        reused from the heap without page faults or copies; batched, they were 44 MB mappings.
+
+        Shape:
+            ``sources`` ``(*B, C, H, W)``, ``level`` ``(*B, C, 1, 1)`` → ``(*B, C, H, W)``.
+        """
+        h, w = self.height, self.width
+        full = self.full
+        lead = torch.broadcast_shapes(sources.shape[:-2], full.spectrum.shape[:-2])
+        kernel, ring = (torch.broadcast_to(t, (*lead, *t.shape[-2:])) for t in (full.spectrum, self.ring))
+        src = torch.broadcast_to(sources, (*lead, h, w))
+        lev = torch.broadcast_to(level, (*lead, 1, 1))
+        key = (full.padded, sources.dtype, sources.device)
+        plane = sources.reshape(-1, h, w)[0]
+        dim_buf, bright_buf = (self.work.take((name, key), lambda: padded_buffer(plane, full.padded)[0])
+                               for name in ("dim plane", "bright plane"))
+        dim, bright = dim_buf[:h, :w], bright_buf[:h, :w]
+        out = torch.empty(*lead, h, w, dtype=sources.dtype, device=sources.device)
+        for idx in itertools.product(*(range(n) for n in lead)):
+            torch.minimum(src[idx], lev[idx], out=dim)
+            torch.sub(src[idx], dim, out=bright)
+            spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx]).addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
+            rows = torch.fft.ifft(spec, dim=-2)[:h].contiguous()  # column-major from the column pass: rows copied
+            del spec
+            image = torch.fft.irfft(rows, n=full.padded[1], dim=-1)[:, :w]
+            if add is None:
+                out[idx].copy_(image)
+            else:
+                add(idx, out[idx], image)
+        self.work.give(("dim plane", key), dim_buf)
+        self.work.give(("bright plane", key), bright_buf)
+        return out
+
+    def _bright_tiles(self, sources: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
+        """:meth:`_tiles` of the light above ``level``, from each channel's block maxima (one pass over the
+        sources, no full-size temporary)."""
+        b = self.tile
+        lead = torch.broadcast_shapes(sources.shape[:-2], level.shape[:-2])
+        x = torch.broadcast_to(sources.detach(), (*lead, self.height, self.width))
+        peak = F.max_pool2d(x.reshape(-1, 1, self.height, self.width).to(torch.float32), b, stride=b, ceil_mode=True)
+        peak = peak.reshape(*lead, *peak.shape[-2:]) > torch.broadcast_to(level.detach(), (*lead, 1, 1)).to(torch.float32)
+        return peak.reshape(-1, *peak.shape[-3:]).any(-3).nonzero()
+
+    def _add_core(self, out: torch.Tensor, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor) -> torch.Tensor:
+        """``out + S_bright ⊛ K_core`` in float64 on ``tiles`` (``S_bright = max(S − L, 0)`` read on the tiles)."""
+        if tiles.shape[0] == 0:
+            return out
+        h, w = self.height, self.width
+        lead = out.shape[:-3]
+        flat_out = out.reshape(-1, *out.shape[-3:])
+        src = torch.broadcast_to(sources, out.shape).reshape(-1, *out.shape[-3:])
+        lev = torch.broadcast_to(level, (*out.shape[:-2], 1, 1)).reshape(-1, out.shape[-3], 1, 1)
+        b, r, n = self.tile, self.core_radius, self.tile_fft
+        blocks = torch.stack([F.pad((src[i, :, ty * b : ty * b + b, tx * b : tx * b + b] - lev[i]).clamp_min(0.0),
+                                    (0, b - min(b, w - tx * b), 0, b - min(b, h - ty * b)))
+                              for i, ty, tx in tiles.tolist()]).to(torch.float64)
+        return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])
+
+    def _spread_tiles(self, flat_out: torch.Tensor, blocks: torch.Tensor, tiles: torch.Tensor) -> torch.Tensor:
+        """``flat_out`` ``(N, C, H, W)`` plus the float64 ``blocks`` ``(T, C, b, b)`` convolved with the core,
+        each added at its tile's place (the tile's output starts ``r`` pixels before it)."""
+        h, w = self.height, self.width
+        b, r, n = self.tile, self.core_radius, self.tile_fft
+        core = self.core.reshape(-1, *self.core.shape[-3:])
+        if core.shape[0] > 1:  # per-image kernels: each tile's own
+            core = core[tiles[:, 0]]
+        spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., : b + 2 * r, : b + 2 * r]
+        spread = spread.to(flat_out.dtype)
+        pieces = []
+        for k, (i, ty, tx) in enumerate(tiles.tolist()):
+            y0, x0 = ty * b - r, tx * b - r
+            ys, xs = max(y0, 0), max(x0, 0)
+            ye, xe = min(y0 + b + 2 * r, h), min(x0 + b + 2 * r, w)
+            pieces.append((i, ys, ye, xs, xe, spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]))
+        for i, ys, ye, xs, xe, piece in pieces:
+            flat_out[i, :, ys:ye, xs:xe] += piece
+        return flat_out
+
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
         the level, or a mask of it; its ``H × W`` corner if larger) is not zero."""
@@ -151,17 +243,17 @@ class NearField:
         return (peak[:, 0] > 0).nonzero()
 
     def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None,
-              parts: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+              parts: tuple[torch.Tensor, torch.Tensor] | None = None, add=None) -> torch.Tensor:
         """``S_dim ⊛ K + S_bright ⊛ K_ring`` in the sources' dtype plus ``S_bright ⊛ K_core`` in float64 on
         ``tiles`` (all that hold a light above ``level`` where ``None``); ``parts``: :meth:`_parts`' padded
-        ``(S_dim, S_bright)`` if known."""
+        ``(S_dim, S_bright)`` if known; ``add``: see :meth:`__call__`."""
         dim, bright = parts if parts is not None else self._parts(sources, level)
         if tiles is None:
             tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
         dspec, bspec = self._spectra(dim, bright)
-        out = inverse_on_image([(dspec, full.spectrum), (bspec, self.ring)], full.padded, h, w)
+        out = inverse_on_image([(dspec, full.spectrum), (bspec, self.ring)], full.padded, h, w, add)
         buffers = (dim, bright, dspec, bspec)
         bright = bright[..., :h, :w]
         if tiles.shape[0] == 0:
@@ -169,22 +261,9 @@ class NearField:
             return out
         lead = out.shape[:-3]
         flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
-        b, r, n = self.tile, self.core_radius, self.tile_fft
+        b = self.tile
         blocks = torch.stack([F.pad(flat_bright[i, :, ty * b : ty * b + b, tx * b : tx * b + b],
                                     (0, b - min(b, w - tx * b), 0, b - min(b, h - ty * b)))
                               for i, ty, tx in tiles.tolist()]).to(torch.float64)
-        core = self.core.reshape(-1, *self.core.shape[-3:])
-        if core.shape[0] > 1:  # per-image kernels: each tile's own
-            core = core[tiles[:, 0]]
-        spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., : b + 2 * r, : b + 2 * r]
-        spread = spread.to(out.dtype)
         self._give_back(sources, buffers)  # the bright part's tiles are copied out: its buffer is free
-        pieces = []
-        for k, (i, ty, tx) in enumerate(tiles.tolist()):
-            y0, x0 = ty * b - r, tx * b - r  # the tile's output starts r pixels before it
-            ys, xs = max(y0, 0), max(x0, 0)
-            ye, xe = min(y0 + b + 2 * r, h), min(x0 + b + 2 * r, w)
-            pieces.append((i, ys, ye, xs, xe, spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]))
-        for i, ys, ye, xs, xe, piece in pieces:
-            flat_out[i, :, ys:ye, xs:xe] += piece
-        return flat_out.reshape(*lead, *out.shape[-3:])
+        return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])
