@@ -365,8 +365,10 @@ class Glare(nn.Module):
         y, adaptation, eye, threshold = self.adapt(image)
         return self._plan(image, y, adaptation, eye, threshold)
 
-    def _plan(self, image, y, adaptation, eye, threshold) -> GlarePlan | None:
-        peak = float(y.max())
+    def _plan(self, image, y, adaptation, eye, threshold, peak: float | None = None,
+              equivalent: float | None = None) -> GlarePlan | None:
+        """``peak`` (``y.max()``) and ``equivalent`` (:meth:`_equivalent_pixels`): from ``y`` unless given."""
+        peak = float(y.max()) if peak is None else peak
         if not peak >= threshold:
             return None
         peak_level, background_level = level(peak, LUMINANCE_STEP), level(adaptation, LUMINANCE_STEP)
@@ -379,7 +381,7 @@ class Glare(nn.Module):
         plan = _capped(dataclasses.replace(plan, reasons=dict(plan.reasons)), self.max_wavelengths, self.max_window)
         # Many bright pixels together are seen farther out than the brightest alone: the far field,
         # where their patterns overlap and average, is the smooth tail (extend_psf) out to that reach.
-        equivalent = self._equivalent_pixels(y, threshold)
+        equivalent = self._equivalent_pixels(y, threshold) if equivalent is None else equivalent
         reach = plan.tail if plan.tail is not None else plan.out
         if equivalent > 1.5:
             half = math.ceil(plan.reach(equivalent) / plan.pixel_pitch)
@@ -462,21 +464,24 @@ class Glare(nn.Module):
         both = mix_channels(torch.cat([self.response.rgb_to_stimulus.to(dtype=scaled.dtype, device=scaled.device),
                                        row[None]]), scaled)
         stim, y = both[..., :4, :, :], both[..., 4:, :, :].detach()
-        adaptation = float(torch.exp(torch.log(y.clamp_min(1e-6)).mean()))
+        adaptation = float(y.clamp_min(1e-6).log_().mean().exp())
         eye = self._adapted_eye(adaptation)
         if threshold is None:
             threshold = self._threshold(image, adaptation, eye)
+        # the sources, their count and their light in pixels of the brightest (Glare._equivalent_pixels), once
+        peak = float(y.max())
+        mask = (y >= threshold).to(stim.dtype)
+        n_src = int(mask.sum())
+        equivalent = float(((y * mask).flatten(1).sum(1) / peak).max()) if peak > 0 and n_src else 0.0
         plan = None
         if psf is None:
-            plan = self._plan(image, y, adaptation, eye, threshold)
+            plan = self._plan(image, y, adaptation, eye, threshold, peak, equivalent)
         t["plan"] = time.perf_counter() - t0
         t1 = time.perf_counter()
         if psf is None and plan is not None:
             psf = self.psf_for(plan, image.device)
         t["psf"] = time.perf_counter() - t1
         t2 = time.perf_counter()
-        mask = (y >= threshold).to(stim.dtype)
-        n_src = int(mask.sum())
         points = None
         if psf is not None and n_src:
             if self.sources == "points":
@@ -492,8 +497,6 @@ class Glare(nn.Module):
         if self.fixed_white is None:  # only where the user asked for it (a learnt white is never touched)
             white = self.auto_white(y, mask, adaptation)
             if plan is not None:
-                peak = float(y.max())  # the sources' light in pixels of the brightest one (Glare._equivalent_pixels)
-                equivalent = float(((y * mask).flatten(1).sum(1) / peak).max()) if peak > 0 else 0.0
                 white = fall_off_white(plan, equivalent, adaptation, white,
                                        extent=max(image.shape[-2:]) / 2 * plan.pixel_pitch)
             if psf is not None and n_src:
@@ -506,8 +509,8 @@ class Glare(nn.Module):
         out = glare_response(glared[..., :3, :, :], glared[..., 3:, :, :], ref_black=black, ref_white=white,
                              k_cone=r.k_cone, k_rod=r.k_rod, rod_saturation=r.rod_saturation, colourspace=r.colourspace,
                              encoding=r.encoding, check_finite=False)
-        if self.clamp:
-            out = clamp_unit(out)
+        if self.clamp:  # the response's output is this call's own: clamped in place outside a graph
+            out = clamp_unit(out) if out.requires_grad else out.clamp_(0.0, 1.0)
         t["response"] = time.perf_counter() - t3
         info = GlareInfo(adaptation, threshold, n_src, plan, psf, None if psf is None else psf.outside, _scalar(white), t,
                          glared.detach(), _scalar(black), 0 if points is None else points.count)
