@@ -201,11 +201,11 @@ def _interpolated_adder(y: torch.Tensor, s: int):
         yc = y[idx]
         cols = yc.new_empty(n + 2, m, s)
         for k, (j, a, b) in enumerate(weights):
-            torch.add(yc[:, j : j + m] * a, yc[:, j + 1 : j + 1 + m], alpha=b, out=cols[..., k])
+            torch.lerp(yc[:, j : j + m], yc[:, j + 1 : j + 1 + m], b, out=cols[..., k])
         cols = cols.view(n + 2, m * s)
         rows, src = out.view(n, s, m * s), image.view(n, s, m * s) if image.is_contiguous() else image.unflatten(0, (n, s))
         for k, (j, a, b) in enumerate(weights):
-            far = torch.add(cols[j : j + n] * a, cols[j + 1 : j + 1 + n], alpha=b)  # (n, s·m): a 1/s of the image
+            far = torch.lerp(cols[j : j + n], cols[j + 1 : j + 1 + n], b)  # a·y_j + b·y_(j+1), a = 1 − b: (n, s·m)
             torch.add(src[:, k], far, out=rows[:, k])
 
     return add

@@ -95,12 +95,16 @@ class NearField:
         applied to every channel of the result."""
         if self.full64 is None:
             level = bright_level(sources) if level is None else level
-            graph = torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad)
-            tiles = self._bright_tiles(sources, level)
-            if tiles.shape[0] * self.tile_fft**2 <= MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1]:
-                if graph:
-                    return self.split(sources, level, tiles, add=add)
-                return self._add_core(self._by_plane(sources, level, add), sources, level, tiles)
+            limit = MAX_TILE_FRACTION * self.full.padded[0] * self.full.padded[1] / self.tile_fft**2
+            if torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad):
+                parts = self._parts(sources, level)
+                tiles = self._tiles(parts[1])
+                if tiles.shape[0] <= limit:
+                    return self.split(sources, level, tiles, parts, add)
+            else:
+                out, tiles = self._by_plane(sources, level, add)
+                if tiles.shape[0] <= limit:
+                    return self._add_core(out, sources, level, tiles)
             self.full64 = KernelSpectrum(self._near64, self.height, self.width)
         out = self.full64(sources.to(torch.float64)).to(sources.dtype)
         if add is not None:
@@ -156,10 +160,12 @@ class NearField:
         its place in the result: each plane's two padded parts (two buffers of :attr:`work`, their margins
         zero), their spectra, product and inverse (:func:`~torchglare.pipeline.convolve.inverse_on_image`'s
         steps). Per plane the temporaries (11 MB for 1080p) are below glibc's mmap threshold, so they are
-        reused from the heap without page faults or copies; batched, they were 44 MB mappings.
+        reused from the heap without page faults or copies; batched, they were 44 MB mappings. The tiles
+        that hold a bright pixel are found on each plane's bright part while it is at hand.
 
         Shape:
-            ``sources`` ``(*B, C, H, W)``, ``level`` ``(*B, C, 1, 1)`` → ``(*B, C, H, W)``.
+            ``sources`` ``(*B, C, H, W)``, ``level`` ``(*B, C, 1, 1)`` → ``((*B, C, H, W), tiles (T, 3))``
+            (:meth:`_tiles`).
         """
         h, w = self.height, self.width
         full = self.full
@@ -173,9 +179,12 @@ class NearField:
                                for name in ("dim plane", "bright plane"))
         dim, bright = dim_buf[:h, :w], bright_buf[:h, :w]
         out = torch.empty(*lead, h, w, dtype=sources.dtype, device=sources.device)
+        b = self.tile
+        peaks = torch.empty(*lead, -(-h // b), -(-w // b), dtype=torch.bool, device=sources.device)
         for idx in itertools.product(*(range(n) for n in lead)):
             torch.minimum(src[idx], lev[idx], out=dim)
             torch.sub(src[idx], dim, out=bright)
+            peaks[idx] = F.max_pool2d(bright[None], b, stride=b, ceil_mode=True)[0] > 0
             spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx]).addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
             rows = torch.fft.ifft(spec, dim=-2)[:h].contiguous()  # column-major from the column pass: rows copied
             del spec
@@ -186,52 +195,50 @@ class NearField:
                 add(idx, out[idx], image)
         self.work.give(("dim plane", key), dim_buf)
         self.work.give(("bright plane", key), bright_buf)
-        return out
-
-    def _bright_tiles(self, sources: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
-        """:meth:`_tiles` of the light above ``level``, from each channel's block maxima (one pass over the
-        sources, no full-size temporary)."""
-        b = self.tile
-        lead = torch.broadcast_shapes(sources.shape[:-2], level.shape[:-2])
-        x = torch.broadcast_to(sources.detach(), (*lead, self.height, self.width))
-        peak = F.max_pool2d(x.reshape(-1, 1, self.height, self.width).to(torch.float32), b, stride=b, ceil_mode=True)
-        peak = peak.reshape(*lead, *peak.shape[-2:]) > torch.broadcast_to(level.detach(), (*lead, 1, 1)).to(torch.float32)
-        return peak.reshape(-1, *peak.shape[-3:]).any(-3).nonzero()
+        return out, peaks.reshape(-1, *peaks.shape[-3:]).any(-3).nonzero()
 
     def _add_core(self, out: torch.Tensor, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor) -> torch.Tensor:
         """``out + S_bright ⊛ K_core`` in float64 on ``tiles`` (``S_bright = max(S − L, 0)`` read on the tiles)."""
         if tiles.shape[0] == 0:
             return out
-        h, w = self.height, self.width
         lead = out.shape[:-3]
         flat_out = out.reshape(-1, *out.shape[-3:])
         src = torch.broadcast_to(sources, out.shape).reshape(-1, *out.shape[-3:])
         lev = torch.broadcast_to(level, (*out.shape[:-2], 1, 1)).reshape(-1, out.shape[-3], 1, 1)
-        b, r, n = self.tile, self.core_radius, self.tile_fft
-        blocks = torch.stack([F.pad((src[i, :, ty * b : ty * b + b, tx * b : tx * b + b] - lev[i]).clamp_min(0.0),
-                                    (0, b - min(b, w - tx * b), 0, b - min(b, h - ty * b)))
-                              for i, ty, tx in tiles.tolist()]).to(torch.float64)
+        blocks = self._gather(src, tiles, 0, self.tile)
+        blocks = (blocks.to(torch.float64) - lev[tiles[:, 0]].to(torch.float64)).clamp_min_(0.0)
         return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])
+
+    def _window(self, tiles: torch.Tensor, start: int, size: int):
+        """Rows and columns ``(T, size)`` of each tile's window from ``start`` pixels after its corner, and
+        ``(T, size, size)`` where the window lies on the image."""
+        b, dev = self.tile, tiles.device
+        step = torch.arange(size, device=dev) + start
+        rows, cols = tiles[:, 1:2] * b + step, tiles[:, 2:3] * b + step
+        inside = ((rows >= 0) & (rows < self.height))[:, :, None] & ((cols >= 0) & (cols < self.width))[:, None, :]
+        return rows.clamp(0, self.height - 1), cols.clamp(0, self.width - 1), inside
+
+    def _gather(self, flat: torch.Tensor, tiles: torch.Tensor, start: int, size: int) -> torch.Tensor:
+        """``(T, C, size, size)``: each tile's window of ``flat`` ``(N, C, H, W)`` (zero off the image), in one gather."""
+        rows, cols, inside = self._window(tiles, start, size)
+        got = flat[tiles[:, 0, None, None], :, rows[:, :, None], cols[:, None, :]]  # (T, size, size, C)
+        return (got * inside[..., None]).movedim(-1, 1)
 
     def _spread_tiles(self, flat_out: torch.Tensor, blocks: torch.Tensor, tiles: torch.Tensor) -> torch.Tensor:
         """``flat_out`` ``(N, C, H, W)`` plus the float64 ``blocks`` ``(T, C, b, b)`` convolved with the core,
-        each added at its tile's place (the tile's output starts ``r`` pixels before it)."""
-        h, w = self.height, self.width
+        each added at its tile's place (the tile's output starts ``r`` pixels before it), in one scatter."""
         b, r, n = self.tile, self.core_radius, self.tile_fft
         core = self.core.reshape(-1, *self.core.shape[-3:])
         if core.shape[0] > 1:  # per-image kernels: each tile's own
             core = core[tiles[:, 0]]
-        spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., : b + 2 * r, : b + 2 * r]
-        spread = spread.to(flat_out.dtype)
-        pieces = []
-        for k, (i, ty, tx) in enumerate(tiles.tolist()):
-            y0, x0 = ty * b - r, tx * b - r
-            ys, xs = max(y0, 0), max(x0, 0)
-            ye, xe = min(y0 + b + 2 * r, h), min(x0 + b + 2 * r, w)
-            pieces.append((i, ys, ye, xs, xe, spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]))
-        for i, ys, ye, xs, xe, piece in pieces:
-            flat_out[i, :, ys:ye, xs:xe] += piece
-        return flat_out
+        size = b + 2 * r
+        spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., :size, :size]
+        rows, cols, inside = self._window(tiles, -r, size)
+        c = flat_out.shape[-3]
+        index = (tiles[:, 0, None, None, None], torch.arange(c, device=tiles.device)[None, :, None, None],
+                 rows[:, None, :, None], cols[:, None, None, :])
+        values = spread.to(flat_out.dtype) * inside[:, None]
+        return flat_out.index_put_(index, values, accumulate=True)
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
@@ -261,9 +268,6 @@ class NearField:
             return out
         lead = out.shape[:-3]
         flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
-        b = self.tile
-        blocks = torch.stack([F.pad(flat_bright[i, :, ty * b : ty * b + b, tx * b : tx * b + b],
-                                    (0, b - min(b, w - tx * b), 0, b - min(b, h - ty * b)))
-                              for i, ty, tx in tiles.tolist()]).to(torch.float64)
+        blocks = self._gather(flat_bright, tiles, 0, self.tile).to(torch.float64)
         self._give_back(sources, buffers)  # the bright part's tiles are copied out: its buffer is free
         return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])

@@ -119,7 +119,9 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
         spread = points.add(spread, near).to(stimulus.dtype)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
-    return torch.addcmul(spread, stimulus, 1.0 - weight)  # one pass, no full-size temporary
+    if spread.requires_grad or stimulus.requires_grad or weight.requires_grad:
+        return torch.addcmul(spread, stimulus, 1.0 - weight)  # one pass, no full-size temporary
+    return spread.addcmul_(stimulus, 1.0 - weight)  # the convolution's result is this call's own: in place
 
 
 def clamp_unit(x: torch.Tensor) -> torch.Tensor:
