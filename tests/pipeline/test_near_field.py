@@ -7,6 +7,7 @@ import dataclasses
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from torchglare.pipeline import Glare, fft_convolve
 from torchglare.pipeline import far_field as ff
@@ -137,3 +138,13 @@ def test_reused_buffers_give_the_same_result_and_stay_out_of_graphs():
     out = op(g, level)
     out.sum().backward()
     assert op.work.nbytes == held and g.grad is not None and torch.isfinite(g.grad).all()
+
+
+def test_block_maxima_equal_max_pooling():
+    from torchglare.pipeline.near_field import _block_max
+
+    g = torch.Generator().manual_seed(4)
+    for h, w, b in ((64, 96, 32), (70, 101, 32), (5, 7, 8), (33, 32, 32)):
+        x = torch.rand(h, w, generator=g)
+        ref = F.max_pool2d(x[None, None], b, stride=b, ceil_mode=True)[0, 0]
+        assert torch.equal(_block_max(x, b), ref)

@@ -52,6 +52,27 @@ def bright_level(stimulus: torch.Tensor, factor: float = BRIGHT_FACTOR, floor: f
         return sample.log().mean((-2, -1), keepdim=True).exp().mul_(factor).to(stimulus.dtype)
 
 
+def _block_max(plane: torch.Tensor, b: int) -> torch.Tensor:
+    """The maximum of each ``b × b`` block of ``plane`` (the last row and column of blocks cut short): each
+    band of ``b`` rows reduced over its rows (a strided reduction, one pass), then over the columns of its
+    blocks on the ``1/b`` as large result.
+
+    Shape:
+        ``(H, W)`` → ``(⌈H/b⌉, ⌈W/b⌉)``.
+    """
+    h, w = plane.shape
+    full = h // b * b
+    bands = [plane[:full].unflatten(0, (h // b, b)).amax(1)] if full else []
+    if full < h:
+        bands.append(plane[full:].amax(0, keepdim=True))
+    rows = torch.cat(bands) if len(bands) > 1 else bands[0]
+    cols = w // b * b
+    out = [rows[:, :cols].unflatten(1, (w // b, b)).amax(2)] if cols else []
+    if cols < w:
+        out.append(rows[:, cols:].amax(1, keepdim=True))
+    return torch.cat(out, dim=1) if len(out) > 1 else out[0]
+
+
 class NearField:
     """``near ⊛ sources`` for ``height × width`` images, the working dtype ``dtype``; the near kernel given
     in float64 (its spectra prepared once: full and ring in ``dtype``, core in float64 at the tile size).
@@ -184,7 +205,7 @@ class NearField:
         for idx in itertools.product(*(range(n) for n in lead)):
             torch.minimum(src[idx], lev[idx], out=dim)
             torch.sub(src[idx], dim, out=bright)
-            peaks[idx] = F.max_pool2d(bright[None], b, stride=b, ceil_mode=True)[0] > 0
+            peaks[idx] = _block_max(bright, b) > 0
             spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx]).addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
             rows = torch.fft.ifft(spec, dim=-2)[:h].contiguous()  # column-major from the column pass: rows copied
             del spec
