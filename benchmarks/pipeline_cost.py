@@ -124,6 +124,31 @@ def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
     return unit, pad, padded
 
 
+def fft_floor(module: Glare, channels: int) -> tuple[float, str]:
+    """Median seconds of the transforms alone of the module's prepared convolution, one plane at a time as it runs
+    them, and what they are: the near field's two forward and one inverse ``rfft2`` per channel (or one and
+    one for a full-resolution :class:`KernelSpectrum`), plus the far field's coarse pair."""
+    conv = next(iter(module.plans.kernels.entries.values()))[1]
+    pairs = []  # (padded size, forward transforms per channel)
+    if isinstance(conv, FarFieldConvolution):
+        near = conv.near.full64 or conv.near.full
+        pairs += [(near.padded, 1 if conv.near.full64 is not None else 2), (conv.coarse.padded, 1)]
+    else:
+        pairs.append((conv.padded, 1))
+    planes = [(torch.rand(*p), n) for p, n in pairs]
+    specs = [torch.fft.rfft2(x) for x, _ in planes]
+
+    def transforms():
+        for (x, n), sp in zip(planes, specs):
+            for _ in range(channels):
+                for _ in range(n):
+                    torch.fft.rfft2(x)
+                torch.fft.irfft2(sp, s=x.shape)
+
+    what = " + ".join(f"{channels}×({n} rfft2 + 1 irfft2) at {x.shape[0]}×{x.shape[1]}" for x, n in planes)
+    return _median_time(transforms, repeats=3), what
+
+
 def _inputs(module: Glare, img: torch.Tensor, info):
     """The convolution's inputs of the call ``info`` tells of: stimulus ``(1, 4, H, W)`` and source mask."""
     stim = mix_channels(module.response.rgb_to_stimulus.to(torch.float32), img * module.exposure)
@@ -199,13 +224,14 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
                 add_glare(stim, info.psf.kernels, mask)  # today's: full resolution, spectrum per call
                 row["convolve_full_s"] = time.perf_counter() - t0
                 unit, pad, padded = units(*img.shape[-2:], m)
-                row.update(unit_ms=unit * 1e3, padded_ms=pad * 1e3)
-                for k in STAGES + ("convolve_full",):
+                floor, floor_what = fft_floor(module, stim.shape[-3])
+                row.update(unit_ms=unit * 1e3, padded_ms=pad * 1e3, ffts_s=floor)
+                for k in STAGES + ("convolve_full", "ffts"):
                     row[f"{k}_x"] = row[f"{k}_s"] / unit
                 rows.append(row)
                 print(f"  round {rnd + 1}: {dt:.3f} s, {row['total_x']:.1f} units; convolve {row['convolve_s']:.3f} s "
                       f"(full resolution {row['convolve_full_s']:.3f} s), unit {unit * 1e3:.1f} ms, load {load:.2f}", flush=True)
-            meta = dict(scene=name, shape=tuple(img.shape), kernel=m, computed=info.plan.out.size, padded=padded,
+            meta = dict(scene=name, ffts=floor_what, shape=tuple(img.shape), kernel=m, computed=info.plan.out.size, padded=padded,
                         sources=int(info.source_pixels), threshold=info.threshold, adaptation=info.adaptation,
                         pupil_mm=info.plan.eye.pupil_radius * 1e3, grid=info.plan.grid.size,
                         wavelengths=info.plan.wavelength_count, supersample=info.plan.supersample)
@@ -222,8 +248,9 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
     return rows, metas
 
 
-COLS = ("scene", "mode", "round", "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "convolve_full_s", "unit_ms",
-        "padded_ms", "total_x", "plan_x", "convolve_x", "response_x", "convolve_full_x", "peak_mb", "load1")
+COLS = ("scene", "mode", "round", "total_s", "plan_s", "psf_s", "convolve_s", "response_s", "convolve_full_s", "ffts_s",
+        "unit_ms", "padded_ms", "total_x", "plan_x", "convolve_x", "response_x", "convolve_full_x", "ffts_x", "peak_mb",
+        "load1")
 
 
 def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> str:
@@ -236,7 +263,8 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
              f"Unit: one `torch.fft.rfft2` of a float32 {UNIT[0]}×{UNIT[1]} plane (issue 13's unit), median of 7, timed in "
              "each round right after the call; 'rfft2 padded' is one channel of the frame at the padded size of the "
              "full-resolution convolution. 'convolve (full res.)' is the convolution without the split (full resolution, FFT size H + r, the kernel spectrum computed per call), timed in "
-             "the same round. On this shared 2-core machine one call can take several times another: the best of the rounds "
+             "the same round. 'FFTs alone' are the transforms of the prepared convolution by themselves, one plane at a "
+             "time (what they are is under each table): the part of the convolution that no rearrangement removes. On this shared 2-core machine one call can take several times another: the best of the rounds "
              "(each column at its fastest, ratios of those) is the reproducible figure, the median what a loaded machine "
              "gives.", ""]
     for meta in metas:
@@ -249,18 +277,19 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
                   f"{meta['grid']}² pupil grid, K = {meta['wavelengths']}, s = {meta['supersample']}); full-resolution "
                   f"convolution padded to {meta['padded'][0]}×{meta['padded'][1]}. Split: {meta['split']}. Uncached "
                   f"call {first['total_s']:.1f} s (PSF {first['psf_s']:.1f} s).", "",
-                  "| cached frame | total s | plan s | convolve s | response s | convolve (full res.) s | unit ms "
+                  "| cached frame | total s | plan s | convolve s | response s | convolve (full res.) s | FFTs alone s | unit ms "
                   "| rfft2 padded ms | total ×unit | plan ×unit | convolve ×unit | response ×unit | convolve (full res.) ×unit "
-                  "| peak MiB | load |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "| FFTs alone ×unit | peak MiB | load |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for label, pick in (("best", min), ("median", statistics.median)):
             v = {k: pick([r[k] for r in sel]) for k in COLS[3:]}
             if pick is min:
-                for k in ("total", "plan", "convolve", "response", "convolve_full"):
+                for k in ("total", "plan", "convolve", "response", "convolve_full", "ffts"):
                     v[f"{k}_x"] = v[f"{k}_s"] / (v["unit_ms"] * 1e-3)
             lines.append(f"| {label} of {len(sel)} | " + " | ".join(f"{v[k]:.3g}" for k in (
-                "total_s", "plan_s", "convolve_s", "response_s", "convolve_full_s", "unit_ms", "padded_ms", "total_x",
-                "plan_x", "convolve_x", "response_x", "convolve_full_x", "peak_mb", "load1")) + " |")
+                "total_s", "plan_s", "convolve_s", "response_s", "convolve_full_s", "ffts_s", "unit_ms", "padded_ms",
+                "total_x", "plan_x", "convolve_x", "response_x", "convolve_full_x", "ffts_x", "peak_mb", "load1")) + " |")
+        lines += ["", f"FFTs alone: {meta['ffts']}."]
         lines += ["", "Errors of the cached frame's output (max over pixels and RGB of |Δ display|, in 1/255 of display "
                   "white; pixels more than 1/255 off):", "",
                   "| against | max Δ ×255 | pixels > 1/255 |", "|---|---:|---:|",
