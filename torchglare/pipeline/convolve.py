@@ -10,7 +10,7 @@ from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
 __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
-           "rfft2_planes", "inverse_on_image"]
+           "rfft2_planes", "image_of_spectrum", "inverse_on_image"]
 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
@@ -84,6 +84,18 @@ def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     return rfft2_planes(buf)
 
 
+def image_of_spectrum(spectrum: torch.Tensor, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
+    """The ``height × width`` corner of ``irfft2(spectrum, s=padded)`` for one plane: the inverse along the
+    columns, then along the rows for the image's rows only. The column transform returns its result
+    column-major, so those rows are copied contiguous first (the row transform then reads them 1.2× faster).
+
+    Shape:
+        ``(P_y, P_x // 2 + 1)`` complex → ``(H, W)`` real (a view of an ``(H, P_x)`` result).
+    """
+    rows = torch.fft.ifft(spectrum, dim=-2)[:height].contiguous()
+    return torch.fft.irfft(rows, n=padded[1], dim=-1)[:, :width]
+
+
 def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, add=None) -> torch.Tensor:
     """The ``height × width`` corner of ``irfft2(Σ spectrum·kernel, s=padded)`` over ``terms``, pairs
     ``(spectrum, kernel)`` that broadcast (``kernel`` may be ``None``: 1). One image channel at a time:
@@ -113,20 +125,17 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, ad
         for sp2, k2 in rest:
             acc = (acc.addcmul_(sp2[idx], k2[idx]) if own else acc + sp2[idx] * k2[idx]) if k2 is not None \
                 else (acc.add_(sp2[idx]) if own else acc + sp2[idx])
-        # the column transform returns its result column-major: the row transform reads the image's
-        # rows 1.2× faster from a contiguous copy of them
-        return torch.fft.ifft(acc, dim=-2)[:height].contiguous()
+        return image_of_spectrum(acc, padded, height, width)
 
     indices = list(itertools.product(*(range(n) for n in lead)))
     if grad:
         if add is not None:
             raise ValueError("inverse_on_image: add is for calls outside autograd graphs")
-        parts = [torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width] for idx in indices]
-        return torch.stack(parts).reshape(*lead, height, width)
+        return torch.stack([plane(idx) for idx in indices]).reshape(*lead, height, width)
     real = terms[0][0].real.dtype
     out = torch.empty(*lead, height, width, dtype=real, device=terms[0][0].device)
     for idx in indices:
-        image = torch.fft.irfft(plane(idx), n=padded[1], dim=-1)[:, :width]
+        image = plane(idx)
         if add is None:
             out[idx].copy_(image)
         else:
@@ -168,15 +177,21 @@ class KernelSpectrum:
         if torch.is_grad_enabled() and (image.requires_grad or self.spectrum.requires_grad):
             spec = padded_rfft2(image, self.padded)
             return inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
-        key = (tuple(image.shape), image.dtype, image.device)
-        buf = self.work.take(("image", key), lambda: padded_buffer(image, self.padded)[0])
-        buf[..., : self.height, : self.width].copy_(image)  # the margins are still zero
-        shape = (*buf.shape[:-1], buf.shape[-1] // 2 + 1)
-        spec = self.work.take(("spectrum", key), lambda: torch.empty(shape, dtype=self.spectrum.dtype, device=image.device))
-        spec = rfft2_planes(buf, spec) if spec.dtype == (1j * buf.new_zeros(())).dtype else rfft2_planes(buf)
-        out = inverse_on_image([(spec, self.spectrum)], self.padded, self.height, self.width)
-        self.work.give(("image", key), buf)
-        self.work.give(("spectrum", key), spec)
+        # outside a graph, one plane at a time from the padded input to its place in the result: the
+        # per-plane temporaries come from the heap (no page faults, no copies), one padded plane reused
+        h, w = self.height, self.width
+        lead = torch.broadcast_shapes(image.shape[:-2], self.spectrum.shape[:-2])
+        kernel = torch.broadcast_to(self.spectrum, (*lead, *self.spectrum.shape[-2:]))
+        src = torch.broadcast_to(image, (*lead, h, w))
+        key = ("plane", self.padded, image.dtype, image.device)
+        buf = self.work.take(key, lambda: padded_buffer(image.reshape(-1, h, w)[0], self.padded)[0])
+        out = torch.empty(*lead, h, w, dtype=image.dtype, device=image.device)
+        for idx in itertools.product(*(range(n) for n in lead)):
+            buf[:h, :w].copy_(src[idx])  # the margins are still zero
+            spec = torch.fft.rfft2(buf)
+            spec = spec.mul_(kernel[idx]) if spec.dtype == kernel.dtype else spec * kernel[idx]
+            out[idx].copy_(image_of_spectrum(spec, self.padded, h, w))
+        self.work.give(key, buf)
         return out
 
 

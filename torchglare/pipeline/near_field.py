@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
-from .convolve import KernelSpectrum, inverse_on_image, padded_buffer, rfft2_planes, wrapped_spectrum
+from .convolve import KernelSpectrum, image_of_spectrum, inverse_on_image, padded_buffer, rfft2_planes, wrapped_spectrum
 from .workspace import Workspace
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
@@ -207,9 +207,8 @@ class NearField:
             torch.sub(src[idx], dim, out=bright)
             peaks[idx] = _block_max(bright, b) > 0
             spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx]).addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
-            rows = torch.fft.ifft(spec, dim=-2)[:h].contiguous()  # column-major from the column pass: rows copied
+            image = image_of_spectrum(spec, full.padded, h, w)
             del spec
-            image = torch.fft.irfft(rows, n=full.padded[1], dim=-1)[:, :w]
             if add is None:
                 out[idx].copy_(image)
             else:
