@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from ._checks import as_like, check_luminance, check_photoreceptor
+from .brightness_table import table_brightness_
 from .levels import brightness_levels
 from .tvi import TVI_CURVES
 
@@ -191,22 +192,24 @@ def _blockwise(x: torch.Tensor, kernel) -> torch.Tensor:
     return x
 
 
-def _value(luminance: torch.Tensor, fit: BrightnessFit, scale: Scale, offset: Scale) -> torch.Tensor:
+def _value(luminance: torch.Tensor, fit: BrightnessFit, scale: Scale, offset: Scale, table: bool = False) -> torch.Tensor:
     """B(L·scale + offset) with three full-size (or block-size) temporaries (autograd is off in
-    ``forward``)."""
+    ``forward``); ``table``: blocks of float32 by the chord table (see :func:`_value_of_ratio`)."""
     if torch.compiler.is_compiling():
         return _value_plain(_affine(luminance, scale, offset), fit)
     a = _affine(luminance, scale, offset, 1.0 / fit.level_one)  # r = x/L₁, a new tensor
-    return _blockwise(a, lambda r, block: _value_of_ratio(r, fit, block))
+    return _blockwise(a, lambda r, block: _value_of_ratio(r, fit, block, table))
 
 
-def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit, block: bool = False) -> torch.Tensor:
+def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit, block: bool = False, table: bool = False) -> torch.Tensor:
     """B from r = x/L₁, written into ``a`` (its caller's temporary) and returned.
 
     ``block``: ``a`` is one cache-sized block, whose range (one ``aminmax``) picks the cheaper path
     where all of it lies on one piece: below level 1 only the linear piece (2 passes instead of 16),
     on the Weber branch only ``s·w + (B(L_W) − s_W·w)`` (3 passes; ``w`` the levels per unit of ln L).
-    The same values to float32 rounding (about 1e-7 relative).
+    The same values to float32 rounding (about 1e-7 relative). ``table`` (float32 CPU blocks, no
+    gradient): the other blocks by :func:`~torchglare.response.brightness_table.table_brightness_`
+    (4 passes, within 6e-5 levels), unless they hold NaN or −inf.
     """
     span = fit.span
     if block:
@@ -216,6 +219,8 @@ def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit, block: bool = False) ->
         if low >= fit.weber_luminance / fit.level_one:
             offset = 1.0 + span * math.fsum(fit.poly) - span * fit.slope  # B(L_W) − s_W·w
             return torch.add(torch.tensor(offset, dtype=a.dtype), a.log_(), alpha=fit.slope, out=a)
+        if table and low > -math.inf:  # not NaN, no −inf
+            return table_brightness_(a, fit, low)
     s = torch.clamp_min(a, 1.0).log_()  # s = ln(x/L₁) ≥ 0, exactly 0 up to L₁
     a.clamp_(0.0, 1.0)  # the linear piece, x/L₁ on [0, L₁]: a now holds B
     mid = s.clamp_max(span)  # s on the fitted span
@@ -302,8 +307,23 @@ class _Brightness(torch.autograd.Function):
 def brightness_unchecked(
     luminance: torch.Tensor, fit: BrightnessFit, scale: Scale = None, offset: Scale = None
 ) -> torch.Tensor:
-    """B(luminance·scale + offset) without argument checks (the kernel of the public functions)."""
+    """B(luminance·scale + offset) without argument checks (the kernel of the public functions).
+
+    Eagerly on the CPU in float32 where no gradient is asked for (autograd off, or nothing that
+    requires one), the blocks of a tensor of more than 65536 elements are evaluated by the chord table
+    (within 6e-5 levels, :mod:`~torchglare.response.brightness_table`); otherwise by the exact function."""
+    if _table_applies(luminance, scale, offset):
+        return _value(luminance, fit, scale, offset, table=True)
     return _Brightness.apply(luminance, fit, scale, offset)
+
+
+def _table_applies(luminance: torch.Tensor, *settings) -> bool:
+    """Whether the forward may use the chord table: float32 on the CPU, eager, no gradient to keep."""
+    if luminance.dtype != torch.float32 or luminance.device.type != "cpu" or torch.compiler.is_compiling():
+        return False
+    if not torch.is_grad_enabled():
+        return True
+    return not any(isinstance(t, torch.Tensor) and t.requires_grad for t in (luminance, *settings))
 
 
 def brightness(luminance: torch.Tensor, photoreceptor: str = "cone", *, check_finite: bool = True) -> torch.Tensor:
@@ -316,7 +336,9 @@ def brightness(luminance: torch.Tensor, photoreceptor: str = "cone", *, check_fi
     Args:
         luminance: stimulus in cd/m² (photopic for cones, scotopic for rods), any shape, float32 or
             float64, any device. Negative values (noise in real HDR files) are clamped to 0, so
-            they give brightness 0 and zero gradient, never NaN.
+            they give brightness 0 and zero gradient, never NaN. A float32 CPU tensor of more than
+            65536 elements that needs no gradient is evaluated by a chord table within 6e-5 levels
+            of the fit (:mod:`~torchglare.response.brightness_table`), 2–3× faster.
         photoreceptor: ``"cone"`` (B^p, from Eq. 8) or ``"rod"`` (B^s, from Eq. 9). Rod stimulus
             is not clamped here; Eq. 16's bleaching clamp lives in
             :func:`~torchglare.response.combined_brightness`.

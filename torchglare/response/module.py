@@ -16,6 +16,7 @@ from ._checks import as_like, check_luminance, check_scalar_or_tensor
 from .colour import mix_channels
 from .combine import combined_brightness_unchecked
 from .display import display_unchecked
+from .one_pass import one_pass_response
 from .stimulus import _check_rgb, stimulus_from_matrix, stimulus_matrix
 
 __all__ = ["GlareResponse", "glare_response", "ENCODINGS", "DEFAULT_ENCODING", "resolve_encoding"]
@@ -87,6 +88,10 @@ def _respond(lms, rod, background, background_rod, settings: dict, matrix: torch
     if torch.compiler.is_compiling():
         rgb = _fused(lms, rod, args, matrix)
     else:
+        names = ("ref_black", "ref_white", "background", "background_rod", "k_cone", "k_rod", "rod_saturation")
+        rgb = one_pass_response(lms, rod, matrix, encoding, **dict(zip(names, args)))
+        if rgb is not None:  # a float32 CPU frame without gradient: the sRGB curve is applied too
+            return rgb
         rgb = mix_channels(matrix, display_unchecked(lms, rod, *args)[0])
     if encoding == "srgb":
         rgb = kornia.color.linear_rgb_to_rgb(rgb)

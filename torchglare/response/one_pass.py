@@ -1,0 +1,200 @@
+"""Eq. 16–18 of a float32 CPU frame without gradient in one sweep over cache-sized pixel blocks.
+
+:func:`~torchglare.response.glare_response` on a 1080p frame otherwise streams about ten full-size
+planes through memory (the sensitivities, the rod clamp, the two brightness functions, their sum,
+Eq. 17's lerp, Eq. 18's mix), each a fresh allocation whose pages fault in. Here each block of
+pixels, all four channels, is read once and its display RGB written once, in about ten passes
+over the block while it is in cache:
+
+1. ``r = k·(L + L_env) / L₁`` for L, M, S and ``min(k′·(L^s + L^s_env), L_sat) / L′₁`` for the rods,
+   into one ``(4, n)`` block;
+2. B^p of the three cone rows and B^s of the rod row by one lookup in the two chord tables of
+   :mod:`~torchglare.response.brightness_table` laid end to end (the rod row's index moved to the
+   second);
+3. Eq. 17 and 18 as one ``addmm`` written into the output:
+   ``rgb = [M/Δ | M·1/Δ] · (B_L, B_M, B_S, B_rod) − M·1·B(r_B)/Δ`` with ``Δ = B(r_W) − B(r_B)``
+   (the rod term and the black's level enter every cone channel, so they meet M's row sums);
+4. for ``encoding="srgb"``, the sRGB curve on the block, as :func:`kornia.color.linear_rgb_to_rgb`
+   computes it.
+
+The reference levels ``B(r_B)``, ``B(r_W)`` are taken in float64 by the exact function. The result
+is the exact path's to the tables' bound and float32 rounding: at most ``(Σⱼ|M_ij|·6e-5 + 2e-5)/Δ``
+in channel i (sRGB's red row has Σ|M| = 10: 7e-6 of display white for references 90 levels apart,
+0.002/255). Non-finite stimulus (possible only with ``check_finite=False``) comes out as on the
+exact path: NaN stays NaN, +inf gives inf, −inf is clamped to −FLT_MAX first and gives 0.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import torch
+
+from .brightness import BRIGHTNESS_FITS, _CHUNK, _table_applies, _value_of_ratio
+from .brightness_table import _SHIFT, TABLE_BITS, chord_into_, joint_chord_table
+
+__all__ = ["BLOCK_PIXELS", "one_pass_response"]
+
+BLOCK_PIXELS = 1 << 13
+"""Pixels per block: four float32 channels of them are 128 kB, and every pass over the cone rows
+stays under ATen's grain size (32768 elements), so it runs in its own thread."""
+
+_SRGB_THRESHOLD = 0.0031308  # kornia.color.linear_rgb_to_rgb's
+
+
+def _number(value) -> float | None:
+    """``value`` as a Python float if it is a number or a one-element tensor, else None."""
+    if isinstance(value, torch.Tensor):
+        return float(value) if value.numel() == 1 else None
+    return float(value)
+
+
+def _exact_level(x: float, photoreceptor: str) -> float:
+    fit = BRIGHTNESS_FITS[photoreceptor]
+    return float(_value_of_ratio(torch.tensor(x / fit.level_one, dtype=torch.float64), fit))
+
+
+def _coefficients(matrix: torch.Tensor, values: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eq. 17–18 as ``rgb = weights @ (B_L, B_M, B_S, B_rod) + bias``: ``(3, 4)`` and ``(3, 1)`` float32."""
+    k, k_rod, ceiling = values["k_cone"], values["k_rod"], values["rod_saturation"]
+
+    def level(luminance: float) -> float:  # Eq. 16 of a reference luminance, as display_unchecked takes it
+        return _exact_level(k * luminance, "cone") + _exact_level(min(k_rod * luminance, ceiling), "rod")
+
+    b_black = level(values["ref_black"])
+    span = level(values["ref_white"]) - b_black
+    m = matrix.detach().to(device="cpu", dtype=torch.float64)
+    rows = m.sum(1, keepdim=True)
+    return (torch.cat([m, rows], 1) / span).float(), (-rows * (b_black / span)).float()
+
+
+def _eligible(lms: torch.Tensor, rod: torch.Tensor, settings: dict) -> dict | None:
+    """The settings as Python floats where the one-pass path applies, else None."""
+    if not (_table_applies(lms, *settings.values()) and _table_applies(rod, *settings.values())):
+        return None
+    if lms.dim() < 3 or rod.shape[:-3] != lms.shape[:-3] or rod.shape[-2:] != lms.shape[-2:] or rod.shape[-3] != 1:
+        return None
+    if 4 * lms[..., 0, :, :].numel() <= 2 * _CHUNK:  # small inputs: the exact path (no table)
+        return None
+    values = {name: _number(value) for name, value in settings.items()}
+    if any(v is None or math.isnan(v) for v in values.values()):
+        return None
+    return values
+
+
+def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor, encoding: str, *, ref_black,
+                      ref_white, background, background_rod, k_cone, k_rod, rod_saturation) -> torch.Tensor | None:
+    """Display RGB of Eq. 16–18 (and the sRGB curve for ``encoding="srgb"``) in one sweep, or None
+    where it does not apply: not float32, not the CPU, under ``torch.compile``, a gradient to keep, a
+    setting or background that is not a single number, a rod stimulus that broadcasts, or a frame of
+    at most 16384 pixels. The blocks are shared among ``torch.get_num_threads()`` threads.
+
+    Shape:
+        - ``lms``: ``(*, 3, H, W)``; ``rod``: ``(*, 1, H, W)``, the same leading shape.
+        - Output: ``(*, 3, H, W)`` float32, contiguous.
+    """
+    settings = dict(ref_black=ref_black, ref_white=ref_white, background=background,
+                    background_rod=background if background_rod is None else background_rod,
+                    k_cone=k_cone, k_rod=k_rod, rod_saturation=rod_saturation)
+    values = _eligible(lms, rod, settings)
+    if values is None:
+        return None
+    weights, bias = _coefficients(matrix, values)
+    sweep = _Sweep(values)
+    pixels = lms.shape[-2] * lms.shape[-1]
+    out = torch.empty(lms.shape, dtype=torch.float32)
+    rgb = out.view(-1, 3, pixels)
+    stimulus = _joint_view(lms, rod)
+    step = BLOCK_PIXELS
+    if stimulus is not None:  # one (4, n) view per block: one pass for the four channels' step 1
+        inputs = [(x,) for image in stimulus.view(-1, 4, pixels) for x in image.split(step, -1)]
+    else:
+        inputs = [pair for image, rods in zip(lms.reshape(-1, 3, pixels), rod.reshape(-1, pixels))
+                  for pair in zip(image.split(step, -1), rods.split(step))]
+    outputs = [y for image in rgb for y in image.split(step, -1)]
+
+    def block(task: tuple) -> None:
+        *x, y = task
+        torch.addmm(bias, weights, sweep.levels(*x), out=y)
+        if encoding == "srgb":
+            _srgb_(y)
+
+    _run(block, [(*x, y) for x, y in zip(inputs, outputs)])
+    return out
+
+
+def _joint_view(lms: torch.Tensor, rod: torch.Tensor) -> torch.Tensor | None:
+    """``(*, 4, H, W)``: the one tensor whose channels 0–2 are ``lms`` and channel 3 is ``rod``, where
+    they are such views (the glared stimulus of the pipeline, :func:`rgb_to_stimulus`'s results), else None."""
+    if lms.stride() != rod.stride() or lms.stride(-1) != 1 or lms.stride(-2) != lms.shape[-1]:
+        return None
+    if rod.data_ptr() != lms.data_ptr() + 3 * lms.stride(-3) * lms.element_size():
+        return None
+    if lms.untyped_storage().data_ptr() != rod.untyped_storage().data_ptr():
+        return None
+    joint = lms.as_strided((*lms.shape[:-3], 4, *lms.shape[-2:]), lms.stride())
+    try:
+        joint.view(-1, 4, lms.shape[-2] * lms.shape[-1])
+    except RuntimeError:  # leading dimensions that do not flatten to one
+        return None
+    return joint
+
+
+class _Sweep:
+    """The per-call constants of steps 1–2 and the block kernel that applies them."""
+
+    def __init__(self, values: dict) -> None:
+        cone, rod = BRIGHTNESS_FITS["cone"], BRIGHTNESS_FITS["rod"]
+        cone_scale, rod_scale = values["k_cone"] / cone.level_one, values["k_rod"] / rod.level_one
+        self.scale = torch.tensor([[cone_scale]] * 3 + [[rod_scale]], dtype=torch.float32)
+        offsets = [values["background"] * cone_scale] * 3 + [values["background_rod"] * rod_scale]
+        self.offset = None if not any(offsets) else torch.tensor(offsets, dtype=torch.float32)[:, None]
+        # −FLT_MAX below: −inf becomes a finite negative, whose brightness is 0 as the exact function's
+        self.low = torch.full((4, 1), -torch.finfo(torch.float32).max)
+        self.high = torch.tensor([[math.inf]] * 3 + [[values["rod_saturation"] / rod.level_one]], dtype=torch.float32)
+        self.table_of_row = torch.tensor([[0]] * 3 + [[1 << TABLE_BITS]], dtype=torch.int32)  # the rods' table
+        self.c0, self.c1 = joint_chord_table(cone, rod)
+
+    def levels(self, *stimulus: torch.Tensor) -> torch.Tensor:
+        """``(4, n)``: B^p of the cone rows and B^s of the rod row of a ``(4, n)`` block of stimulus
+        (or of a ``(3, n)`` cone and an ``(n,)`` rod block)."""
+        part = torch.empty(4, stimulus[0].shape[-1], dtype=torch.float32)
+        if len(stimulus) == 1:
+            _affine_into(part, stimulus[0], self.scale, self.offset)
+        else:
+            _affine_into(part[:3], stimulus[0], self.scale[:3], None if self.offset is None else self.offset[:3])
+            _affine_into(part[3], stimulus[1], self.scale[3], None if self.offset is None else self.offset[3])
+        torch.clamp(part, self.low, self.high, out=part)  # the rod ceiling; NaN stays NaN
+        index = (part.view(torch.int32) >> _SHIFT).bitwise_and_((1 << TABLE_BITS) - 1).add_(self.table_of_row)
+        return chord_into_(part, index, self.c0, self.c1)
+
+
+def _run(fn, tasks: list) -> None:
+    """``fn(task)`` for every task, shared among ``torch.get_num_threads()`` threads, each taking the next
+    free one (as :func:`~torchglare.response.brightness._blockwise` does, and in the caller's grad mode)."""
+    grad = torch.is_grad_enabled()
+
+    def run(task) -> None:
+        with torch.set_grad_enabled(grad):
+            fn(task)
+
+    workers = min(torch.get_num_threads(), len(tasks))
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(run, tasks))
+    else:
+        for task in tasks:
+            run(task)
+
+
+def _affine_into(out: torch.Tensor, x: torch.Tensor, scale: torch.Tensor, offset: torch.Tensor | None) -> torch.Tensor:
+    if offset is None:
+        return torch.mul(x, scale, out=out)
+    return torch.addcmul(offset, x, scale, out=out)
+
+
+def _srgb_(x: torch.Tensor) -> torch.Tensor:
+    """:func:`kornia.color.linear_rgb_to_rgb` written into ``x`` (the same operations, the same float32 values)."""
+    curve = x.clamp(min=_SRGB_THRESHOLD).pow_(1 / 2.4).mul_(1.055).sub_(0.055)
+    return torch.where(x > _SRGB_THRESHOLD, curve, 12.92 * x, out=x)
