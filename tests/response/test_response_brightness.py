@@ -206,7 +206,8 @@ def test_blockwise_cpu_path_matches_the_plain_formula_and_its_gradient():
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_blocks_on_one_piece_take_its_shortcut_with_the_same_values(dtype):
     """Blocks wholly below level 1 or wholly on the Weber branch are evaluated by that piece alone: sorted
-    luminances make such blocks (and mixed ones at the joints); every value as the plain float64 formula's."""
+    luminances make such blocks (and mixed ones at the joints); every value as the plain float64 formula's
+    (in float32 the mixed blocks by the chord table, within its bound: test_response_table.py)."""
     from torchglare.response.brightness import _CHUNK, _value_plain
 
     g = torch.Generator().manual_seed(3)
@@ -218,5 +219,13 @@ def test_blocks_on_one_piece_take_its_shortcut_with_the_same_values(dtype):
         y = brightness(x.to(dtype), name).double()
         ref = _value_plain(x, fit)
         tol = 1e-6 if dtype == torch.float32 else 1e-12
-        assert torch.allclose(y, ref, rtol=tol, atol=tol), name
+        blocks = torch.arange(len(x)) // _CHUNK
+        one_piece = torch.zeros(len(x), dtype=torch.bool)
+        for b in range(int(blocks.max()) + 1):  # the blocks wholly on one piece: their shortcut, exact
+            part = blocks == b
+            one_piece[part] = bool(below[part].all() or weber[part].all())
+        assert one_piece.any() and not one_piece.all()
+        assert torch.allclose(y[one_piece], ref[one_piece], rtol=tol, atol=tol), name
+        table = 7e-5 if dtype == torch.float32 else tol
+        assert torch.allclose(y, ref, rtol=tol, atol=table), name
         assert bool((y[1:] >= y[:-1]).all()), name  # still monotone across the blocks' seams

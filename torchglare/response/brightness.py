@@ -209,7 +209,7 @@ def _value_of_ratio(a: torch.Tensor, fit: BrightnessFit, block: bool = False, ta
     on the Weber branch only ``s·w + (B(L_W) − s_W·w)`` (3 passes; ``w`` the levels per unit of ln L).
     The same values to float32 rounding (about 1e-7 relative). ``table`` (float32 CPU blocks, no
     gradient): the other blocks by :func:`~torchglare.response.brightness_table.table_brightness_`
-    (4 passes, within 6e-5 levels), unless they hold NaN or −inf.
+    (4 passes, within 7e-5 levels), unless they hold NaN or −inf.
     """
     span = fit.span
     if block:
@@ -311,7 +311,7 @@ def brightness_unchecked(
 
     Eagerly on the CPU in float32 where no gradient is asked for (autograd off, or nothing that
     requires one), the blocks of a tensor of more than 65536 elements are evaluated by the chord table
-    (within 6e-5 levels, :mod:`~torchglare.response.brightness_table`); otherwise by the exact function."""
+    (within 7e-5 levels, :mod:`~torchglare.response.brightness_table`); otherwise by the exact function."""
     if _table_applies(luminance, scale, offset):
         return _value(luminance, fit, scale, offset, table=True)
     return _Brightness.apply(luminance, fit, scale, offset)
@@ -337,7 +337,7 @@ def brightness(luminance: torch.Tensor, photoreceptor: str = "cone", *, check_fi
         luminance: stimulus in cd/m² (photopic for cones, scotopic for rods), any shape, float32 or
             float64, any device. Negative values (noise in real HDR files) are clamped to 0, so
             they give brightness 0 and zero gradient, never NaN. A float32 CPU tensor of more than
-            65536 elements that needs no gradient is evaluated by a chord table within 6e-5 levels
+            65536 elements that needs no gradient is evaluated by a chord table within 7e-5 levels
             of the fit (:mod:`~torchglare.response.brightness_table`), 2–3× faster.
         photoreceptor: ``"cone"`` (B^p, from Eq. 8) or ``"rod"`` (B^s, from Eq. 9). Rod stimulus
             is not clamped here; Eq. 16's bleaching clamp lives in

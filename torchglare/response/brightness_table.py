@@ -11,7 +11,7 @@ B is linear; zero, subnormal and huge values are segments like any other (the la
 at 2¹²⁸).
 
 **Error bound** against the float64 fit, for float32 luminances up to 10¹² cd/m² (tested at every
-node, at every segment's midpoint and on random values, both photoreceptors): **6·10⁻⁵ levels for
+node, at every segment's midpoint and on random values, both photoreceptors): **7·10⁻⁵ levels for
 cones, 2·10⁻⁵ levels for rods**. The chord's error is at most ``h²/8·max|B''|`` with ``h ≤ r/256``:
 on the Weber branch ``w/(8·256²)``, 3.5·10⁻⁵ levels for cones (``w`` = 18.5 levels per unit of
 ln L) and 6·10⁻⁶ for rods; the rest is float32 rounding of ``c₀`` and of the sum (half an ulp of B

@@ -18,8 +18,8 @@ over the block while it is in cache:
    computes it.
 
 The reference levels ``B(r_B)``, ``B(r_W)`` are taken in float64 by the exact function. The result
-is the exact path's to the tables' bound and float32 rounding: at most ``(Σⱼ|M_ij|·6e-5 + 2e-5)/Δ``
-in channel i (sRGB's red row has Σ|M| = 10: 7e-6 of display white for references 90 levels apart,
+is the exact path's to the tables' bound and float32 rounding: at most ``(Σⱼ|M_ij|·7e-5 + 2e-5)/Δ``
+in channel i (sRGB's red row has Σ|M| = 10: 8e-6 of display white for references 90 levels apart,
 0.002/255). Non-finite stimulus (possible only with ``check_finite=False``) comes out as on the
 exact path: NaN stays NaN, +inf gives inf, −inf is clamped to −FLT_MAX first and gives 0.
 """
