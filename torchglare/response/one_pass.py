@@ -27,20 +27,26 @@ exact path: NaN stays NaN, +inf gives inf, −inf is clamped to −FLT_MAX first
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
 from .brightness import BRIGHTNESS_FITS, _CHUNK, _table_applies, _value_of_ratio
-from .brightness_table import _SHIFT, TABLE_BITS, chord_into_, joint_chord_table
+from .brightness_table import _SHIFT, TABLE_BITS, joint_chord_table
 
 __all__ = ["BLOCK_PIXELS", "one_pass_response"]
 
 BLOCK_PIXELS = 1 << 13
-"""Pixels per block: four float32 channels of them are 128 kB, and every pass over the cone rows
-stays under ATen's grain size (32768 elements), so it runs in its own thread."""
+"""Pixels per block: four float32 channels of them are 128 kB, and every pass over a block stays at
+ATen's grain size (32768 elements), so it runs in the calling thread without a thread-pool round.
+
+The blocks are taken in turn by the calling thread. On the shared 2-core machine of the benchmarks
+(load 2–3) that measured 40–47 ms a 1080p frame against 49–70 ms with the blocks shared among two
+Python threads (each of a block's dozen short passes hands the interpreter lock over) and 0.2–2 s
+with larger blocks whose passes are spread over torch's threads (each pass waits for a descheduled
+thread); the exact path took 130–180 ms."""
 
 _SRGB_THRESHOLD = 0.0031308  # kornia.color.linear_rgb_to_rgb's
+_LOWEST = -torch.finfo(torch.float32).max
 
 
 def _number(value) -> float | None:
@@ -88,7 +94,7 @@ def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor
     """Display RGB of Eq. 16–18 (and the sRGB curve for ``encoding="srgb"``) in one sweep, or None
     where it does not apply: not float32, not the CPU, under ``torch.compile``, a gradient to keep, a
     setting or background that is not a single number, a rod stimulus that broadcasts, or a frame of
-    at most 16384 pixels. The blocks are shared among ``torch.get_num_threads()`` threads.
+    at most 16384 pixels. One thread (:data:`BLOCK_PIXELS`).
 
     Shape:
         - ``lms``: ``(*, 3, H, W)``; ``rod``: ``(*, 1, H, W)``, the same leading shape.
@@ -114,13 +120,11 @@ def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor
                   for pair in zip(image.split(step, -1), rods.split(step))]
     outputs = [y for image in rgb for y in image.split(step, -1)]
 
-    def block(task: tuple) -> None:
-        *x, y = task
-        torch.addmm(bias, weights, sweep.levels(*x), out=y)
+    space = _Workspace(step)
+    for x, y in zip(inputs, outputs):
+        torch.addmm(bias, weights, sweep.levels(space.take(y.shape[-1]), *x), out=y)
         if encoding == "srgb":
             _srgb_(y)
-
-    _run(block, [(*x, y) for x, y in zip(inputs, outputs)])
     return out
 
 
@@ -141,6 +145,26 @@ def _joint_view(lms: torch.Tensor, rod: torch.Tensor) -> torch.Tensor | None:
     return joint
 
 
+class _Workspace:
+    """One thread's block buffers: the ``(4, n)`` levels, their int32 table index and the two gathers."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.flat = torch.empty(4 * n, dtype=torch.float32)
+        self.index = torch.empty(4 * n, dtype=torch.int32)
+        self.gathered = torch.empty(2, 4 * n, dtype=torch.float32)
+        self.full = self._views(n)
+
+    def _views(self, n: int) -> tuple:
+        part, index = self.flat[: 4 * n].view(4, n), self.index[: 4 * n].view(4, n)
+        return part, part[:3], part[3], index, index[3], self.gathered[0, : 4 * n], self.gathered[1, : 4 * n]
+
+    def take(self, n: int) -> tuple:
+        """The views for a block of ``n ≤ self.n`` pixels: ``(part, cone rows, rod row, index, its rod row,
+        c0 gather, c1 gather)``, all contiguous."""
+        return self.full if n == self.n else self._views(n)
+
+
 class _Sweep:
     """The per-call constants of steps 1–2 and the block kernel that applies them."""
 
@@ -150,42 +174,27 @@ class _Sweep:
         self.scale = torch.tensor([[cone_scale]] * 3 + [[rod_scale]], dtype=torch.float32)
         offsets = [values["background"] * cone_scale] * 3 + [values["background_rod"] * rod_scale]
         self.offset = None if not any(offsets) else torch.tensor(offsets, dtype=torch.float32)[:, None]
-        # −FLT_MAX below: −inf becomes a finite negative, whose brightness is 0 as the exact function's
-        self.low = torch.full((4, 1), -torch.finfo(torch.float32).max)
-        self.high = torch.tensor([[math.inf]] * 3 + [[values["rod_saturation"] / rod.level_one]], dtype=torch.float32)
-        self.table_of_row = torch.tensor([[0]] * 3 + [[1 << TABLE_BITS]], dtype=torch.int32)  # the rods' table
+        self.ceiling = values["rod_saturation"] / rod.level_one
         self.c0, self.c1 = joint_chord_table(cone, rod)
 
-    def levels(self, *stimulus: torch.Tensor) -> torch.Tensor:
+    def levels(self, space: tuple, *stimulus: torch.Tensor) -> torch.Tensor:
         """``(4, n)``: B^p of the cone rows and B^s of the rod row of a ``(4, n)`` block of stimulus
-        (or of a ``(3, n)`` cone and an ``(n,)`` rod block)."""
-        part = torch.empty(4, stimulus[0].shape[-1], dtype=torch.float32)
+        (or of a ``(3, n)`` cone and an ``(n,)`` rod block), in ``space``'s buffers (:meth:`_Workspace.take`)."""
+        part, cones, rods, index, rod_index, c0, c1 = space
         if len(stimulus) == 1:
             _affine_into(part, stimulus[0], self.scale, self.offset)
         else:
-            _affine_into(part[:3], stimulus[0], self.scale[:3], None if self.offset is None else self.offset[:3])
-            _affine_into(part[3], stimulus[1], self.scale[3], None if self.offset is None else self.offset[3])
-        torch.clamp(part, self.low, self.high, out=part)  # the rod ceiling; NaN stays NaN
-        index = (part.view(torch.int32) >> _SHIFT).bitwise_and_((1 << TABLE_BITS) - 1).add_(self.table_of_row)
-        return chord_into_(part, index, self.c0, self.c1)
-
-
-def _run(fn, tasks: list) -> None:
-    """``fn(task)`` for every task, shared among ``torch.get_num_threads()`` threads, each taking the next
-    free one (as :func:`~torchglare.response.brightness._blockwise` does, and in the caller's grad mode)."""
-    grad = torch.is_grad_enabled()
-
-    def run(task) -> None:
-        with torch.set_grad_enabled(grad):
-            fn(task)
-
-    workers = min(torch.get_num_threads(), len(tasks))
-    if workers > 1:
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(run, tasks))
-    else:
-        for task in tasks:
-            run(task)
+            _affine_into(cones, stimulus[0], self.scale[:3], None if self.offset is None else self.offset[:3])
+            _affine_into(rods, stimulus[1], self.scale[3], None if self.offset is None else self.offset[3])
+        cones.clamp_min_(_LOWEST)  # −inf becomes a finite negative, whose brightness is 0 as the exact function's
+        rods.clamp_(_LOWEST, self.ceiling)  # and the rod ceiling; NaN stays NaN
+        torch.bitwise_right_shift(part.view(torch.int32), _SHIFT, out=index)
+        index.bitwise_and_((1 << TABLE_BITS) - 1)  # negative patterns (−0 too) from 2¹⁶ up: brightness 0
+        rod_index.add_(1 << TABLE_BITS)  # the rod row reads the second table
+        flat, at = part.view(-1), index.view(-1)
+        torch.index_select(self.c0, 0, at, out=c0)
+        torch.index_select(self.c1, 0, at, out=c1)
+        return torch.addcmul(c0, flat, c1, out=flat).view_as(part)
 
 
 def _affine_into(out: torch.Tensor, x: torch.Tensor, scale: torch.Tensor, offset: torch.Tensor | None) -> torch.Tensor:
