@@ -11,6 +11,12 @@ carries its error against a float64 evaluation of the same operation (for forwar
 the error of the gradient), and the table's header gives the brightness fit's worst-case error at
 the exact levels of Eq. 15 (``brightness_levels``, float64).
 
+Eagerly on the CPU, ``GlareResponse.forward`` of float32 stimulus without gradient takes the one-pass
+frame (``torchglare/response/one_pass.py``: cache-sized pixel blocks, the brightness functions by a chord
+table); the row "exact path" times the same call with an input that requires grad (forward only), which
+takes the exact brightness functions and full-frame passes, as every call did before the one pass. The
+frame's luminances are independent per pixel (log-uniform), the worst case for the table's gathers.
+
 The reference tone map is Reinhard et al.'s global photographic operator (2002, Eqs. 1–4): luminance
 Y from Rec. 709 weights, log-average luminance, key 0.18, L_white = the frame's brightest scaled
 luminance, colour kept by the ratio out/Y; linear output, like GlareResponse's.
@@ -24,8 +30,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -73,8 +81,15 @@ def make_candidates(image32: torch.Tensor, image64: torch.Tensor, compile_: bool
     response64 = GlareResponse(ref_black=0.0, ref_white=1e3, check_finite=False).double().to(dev)
     lms32, rod32 = (t.contiguous() for t in rgb_to_stimulus(image32))
     lms64, rod64 = lms32.double(), rod32.double()  # the same inputs, so that the error is the op's
+    lms_grad = lms32.clone().requires_grad_()  # a gradient to keep: the exact path (brightness functions, full-frame passes)
+    joint = torch.cat([lms32, rod32], -3)  # as the pipeline hands the stimulus over: views of one (B, 4, H, W) tensor
     ops = {
         "Reinhard": (reinhard, reinhard, (image32,), (image64,)),
+        "GlareResponse.forward (exact path: input requires grad)": (
+            lambda lms, rod: response(lms, rod).detach(), response64, (lms_grad, rod32), (lms64, rod64)),
+        "GlareResponse.forward (stimulus as one 4-channel tensor)": (
+            lambda s: response(s[..., :3, :, :], s[..., 3:, :, :]), lambda s: response64(s[..., :3, :, :], s[..., 3:, :, :]),
+            (joint,), (joint.double(),)),
         "GlareResponse.forward": (response, response64, (lms32, rod32), (lms64, rod64)),
         "GlareResponse.forward (check_finite)": (checked, response64, (lms32, rod32), (lms64, rod64)),
         "GlareResponse.forward_rgb": (response.forward_rgb, response64.forward_rgb, (image32,), (image64,)),
@@ -85,14 +100,14 @@ def make_candidates(image32: torch.Tensor, image64: torch.Tensor, compile_: bool
         modes.append(("compiled", lambda f: torch.compile(f, fullgraph=True)))
     for mode, wrap in modes:
         for name, (f32, f64, args32, args64) in ops.items():
-            if mode == "compiled" and "check_finite" in name:
-                continue  # the check is a host synchronisation; it would break the graph
+            if mode == "compiled" and ("check_finite" in name or "(" in name):
+                continue  # the check is a host synchronisation (a graph break); the eager variants are eager's
             fn = wrap(f32)
             ref = f64(*args64)
             out = fn(*args32)
             err = float((out.double() - ref).abs().max() / ref.abs().max())
             rows.append((mode, name, "forward", lambda fn=fn, a=args32: fn(*a), err))
-            if "check_finite" in name:
+            if "(" in name:
                 continue
             grad_args32 = tuple(a.detach().clone().requires_grad_() for a in args32)
             grad_args64 = tuple(a.detach().clone().requires_grad_() for a in args64)
@@ -145,11 +160,13 @@ def main() -> None:
     args = p.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    load_start = os.getloadavg()
     image32 = hdr_frame(args.batch, args.height, args.width).float()
     image64 = image32.double()
     rows = make_candidates(image32, image64, not args.no_compile)
     clock = time.perf_counter if args.clock == "wall" else time.process_time
     times = run(rows, args.repeats, args.warmup, clock)
+    load_end = os.getloadavg()
     fits = level_errors()
 
     base = {(m, ps): min(t) for (m, n, ps, _, _), t in zip(rows, times) if n == "Reinhard"}
@@ -185,7 +202,9 @@ def main() -> None:
         f"{cpu}, {torch.get_num_threads()} threads, {args.clock}-clock time, torch {torch.__version__}. "
         f"Best of {args.repeats} interleaved rounds (median beside it). Ratio: to the Reinhard row of the same "
         "mode and pass. Error: max |float32 − float64| / max |float64| of the output (forward) or of the "
-        "input gradient (forward+backward).",
+        "input gradient (forward+backward). Load average (1/5/15 min) "
+        f"{'/'.join(f'{v:.2f}' for v in load_start)} at the start, {'/'.join(f'{v:.2f}' for v in load_end)} at the end. "
+        f"Command: `python -m benchmarks.response_throughput {' '.join(sys.argv[1:])}`.",
         "",
         f"Brightness fit, worst-case error at the exact levels of Eq. 15: cones {fits['cone']:.4f} levels "
         f"(0…1e8 cd/m²), rods {fits['rod']:.4f} levels (0…10 cd/m²).",
@@ -238,7 +257,7 @@ def _plot(table, path: Path, subtitle: str) -> None:
     ax.set_yticks(list(y), labels, fontsize=8)
     ax.set_xscale("log")
     ax.set_xlabel("best time per frame (ms, log scale)")
-    ax.set_title(f"Response stage vs Reinhard — {subtitle}", fontsize=9)
+    ax.set_title(f"Response stage vs Reinhard\n{subtitle}", fontsize=9)
     ax.set_xlim(right=max(values) * 8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
 import torch
 
 __all__ = ["TABLE_BITS", "chord_table", "joint_chord_table", "segment_index", "chord_into_", "table_brightness_"]
@@ -44,28 +45,27 @@ _FIRST_NEGATIVE = 1 << (TABLE_BITS - 1)
 def chord_table(fit) -> tuple[torch.Tensor, torch.Tensor]:
     """``(c0, c1)``: the ``(2¹⁷,)`` float32 CPU coefficients of each segment's chord of ``fit``
     (a :class:`~torchglare.response.BrightnessFit`), as a function of ``r = x / L₁``. Computed once
-    per fit (about a millisecond) and never written."""
-    from .brightness import _value_of_ratio  # the exact float64 function whose chords these are
+    per fit and never written: the arithmetic in numpy and the fit in blocks of ATen's grain size, all
+    in this thread (a thread-pool round per pass can wait milliseconds for a descheduled thread on a
+    loaded machine: so built, the two tables took 40 ms at load 2, against 0.5–1 s with whole-table passes)."""
+    from .brightness import _CHUNK, _value_of_ratio  # the exact float64 function whose chords these are
 
-    bits = torch.arange(1 << TABLE_BITS, dtype=torch.int64) << _SHIFT
-    start = bits.to(torch.int32).view(torch.float32).double()[:_FIRST_NON_FINITE]  # the finite non-negative nodes
-    end = torch.cat([start[1:], torch.tensor([2.0**128], dtype=torch.float64)])
-    b_start = _value_of_ratio(start.clone(), fit)
-    b_end = _value_of_ratio(end.clone(), fit)
-    c1 = (b_end - b_start) / (end - start)
-    c0 = b_start - c1 * start
-    c0_all = torch.zeros(1 << TABLE_BITS, dtype=torch.float64)
-    c1_all = torch.zeros(1 << TABLE_BITS, dtype=torch.float64)
-    c0_all[:_FIRST_NON_FINITE], c1_all[:_FIRST_NON_FINITE] = c0, c1
-    c1_all[_FIRST_NON_FINITE:_FIRST_NEGATIVE] = 1.0  # +inf stays inf, NaN stays NaN
-    return c0_all.float(), c1_all.float()
+    bits = (np.arange(_FIRST_NON_FINITE, dtype=np.int64) << _SHIFT).astype(np.uint32)
+    nodes = np.append(bits.view(np.float32).astype(np.float64), 2.0**128)  # the finite non-negative nodes, then 2¹²⁸
+    levels = np.concatenate([_value_of_ratio(torch.from_numpy(nodes[i : i + _CHUNK].copy()), fit).numpy()
+                             for i in range(0, len(nodes), _CHUNK)])
+    c0, c1 = np.zeros(1 << TABLE_BITS), np.zeros(1 << TABLE_BITS)
+    c1[:_FIRST_NON_FINITE] = np.diff(levels) / np.diff(nodes)
+    c0[:_FIRST_NON_FINITE] = levels[:-1] - c1[:_FIRST_NON_FINITE] * nodes[:-1]
+    c1[_FIRST_NON_FINITE:_FIRST_NEGATIVE] = 1.0  # +inf stays inf, NaN stays NaN
+    return torch.from_numpy(c0.astype(np.float32)), torch.from_numpy(c1.astype(np.float32))
 
 
 @functools.lru_cache(maxsize=4)
 def joint_chord_table(*fits) -> tuple[torch.Tensor, torch.Tensor]:
     """The chord tables of ``fits`` laid end to end (fit ``j``'s segment ``i`` at ``j·2¹⁷ + i``)."""
     tables = [chord_table(fit) for fit in fits]
-    return torch.cat([c0 for c0, _ in tables]), torch.cat([c1 for _, c1 in tables])
+    return tuple(torch.from_numpy(np.concatenate([t[k].numpy() for t in tables])) for k in (0, 1))
 
 
 def segment_index(r: torch.Tensor, low: float) -> torch.Tensor:
