@@ -63,9 +63,11 @@ def chord_table(fit) -> tuple[torch.Tensor, torch.Tensor]:
 
 @functools.lru_cache(maxsize=4)
 def joint_chord_table(*fits) -> tuple[torch.Tensor, torch.Tensor]:
-    """The chord tables of ``fits`` laid end to end (fit ``j``'s segment ``i`` at ``j·2¹⁷ + i``)."""
+    """The chord tables of ``fits`` laid end to end, each turned by half its length so that the
+    sign-extended index ``(bits >> 15) + 2¹⁶ + j·2¹⁷`` reads fit ``j`` (negative patterns first: no mask)."""
+    half = 1 << (TABLE_BITS - 1)
     tables = [chord_table(fit) for fit in fits]
-    return tuple(torch.from_numpy(np.concatenate([t[k].numpy() for t in tables])) for k in (0, 1))
+    return tuple(torch.from_numpy(np.concatenate([np.roll(t[k].numpy(), half) for t in tables])) for k in (0, 1))
 
 
 def segment_index(r: torch.Tensor, low: float) -> torch.Tensor:

@@ -157,11 +157,11 @@ class _Workspace:
 
     def _views(self, n: int) -> tuple:
         part, index = self.flat[: 4 * n].view(4, n), self.index[: 4 * n].view(4, n)
-        return part, part[:3], part[3], index, index[3], self.gathered[0, : 4 * n], self.gathered[1, : 4 * n]
+        return part, part[:3], part[3], index, self.gathered[0, : 4 * n], self.gathered[1, : 4 * n]
 
     def take(self, n: int) -> tuple:
-        """The views for a block of ``n ≤ self.n`` pixels: ``(part, cone rows, rod row, index, its rod row,
-        c0 gather, c1 gather)``, all contiguous."""
+        """The views for a block of ``n ≤ self.n`` pixels: ``(part, cone rows, rod row, index, c0 gather,
+        c1 gather)``, all contiguous."""
         return self.full if n == self.n else self._views(n)
 
 
@@ -176,11 +176,13 @@ class _Sweep:
         self.offset = None if not any(offsets) else torch.tensor(offsets, dtype=torch.float32)[:, None]
         self.ceiling = values["rod_saturation"] / rod.level_one
         self.c0, self.c1 = joint_chord_table(cone, rod)
+        half = 1 << (TABLE_BITS - 1)
+        self.table_of_row = torch.tensor([[half]] * 3 + [[half + (1 << TABLE_BITS)]], dtype=torch.int32)
 
     def levels(self, space: tuple, *stimulus: torch.Tensor) -> torch.Tensor:
         """``(4, n)``: B^p of the cone rows and B^s of the rod row of a ``(4, n)`` block of stimulus
         (or of a ``(3, n)`` cone and an ``(n,)`` rod block), in ``space``'s buffers (:meth:`_Workspace.take`)."""
-        part, cones, rods, index, rod_index, c0, c1 = space
+        part, cones, rods, index, c0, c1 = space
         if len(stimulus) == 1:
             _affine_into(part, stimulus[0], self.scale, self.offset)
         else:
@@ -188,9 +190,8 @@ class _Sweep:
             _affine_into(rods, stimulus[1], self.scale[3], None if self.offset is None else self.offset[3])
         cones.clamp_min_(_LOWEST)  # −inf becomes a finite negative, whose brightness is 0 as the exact function's
         rods.clamp_(_LOWEST, self.ceiling)  # and the rod ceiling; NaN stays NaN
-        torch.bitwise_right_shift(part.view(torch.int32), _SHIFT, out=index)
-        index.bitwise_and_((1 << TABLE_BITS) - 1)  # negative patterns (−0 too) from 2¹⁶ up: brightness 0
-        rod_index.add_(1 << TABLE_BITS)  # the rod row reads the second table
+        torch.bitwise_right_shift(part.view(torch.int32), _SHIFT, out=index)  # negative patterns (−0 too) < 0
+        index.add_(self.table_of_row)  # into joint_chord_table's layout: the rod row reads the second table
         flat, at = part.view(-1), index.view(-1)
         torch.index_select(self.c0, 0, at, out=c0)
         torch.index_select(self.c1, 0, at, out=c1)
