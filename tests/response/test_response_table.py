@@ -139,7 +139,10 @@ def test_one_pass_frame_equals_the_exact_path_within_the_tables_bound(settings, 
 def test_one_pass_srgb_is_kornias_curve_on_its_linear_values():
     lms, rod = rgb_to_stimulus(_frame(batch=1))
     linear = glare_response(lms, rod, ref_white=300.0, encoding="linear")
-    assert torch.equal(glare_response(lms, rod, ref_white=300.0, encoding="srgb"), kornia.color.linear_rgb_to_rgb(linear))
+    srgb = glare_response(lms, rod, ref_white=300.0, encoding="srgb")
+    # the same float32 operations; an element's pow may take the vector or the scalar kernel: an ulp apart
+    torch.testing.assert_close(srgb, kornia.color.linear_rgb_to_rgb(linear), rtol=3e-7, atol=1e-7)
+    assert not torch.equal(srgb, linear)
 
 
 def test_one_pass_takes_non_finite_stimulus_as_the_exact_path_does():
