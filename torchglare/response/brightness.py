@@ -338,7 +338,7 @@ def brightness(luminance: torch.Tensor, photoreceptor: str = "cone", *, check_fi
             float64, any device. Negative values (noise in real HDR files) are clamped to 0, so
             they give brightness 0 and zero gradient, never NaN. A float32 CPU tensor of more than
             65536 elements that needs no gradient is evaluated by a chord table within 7e-5 levels
-            of the fit (:mod:`~torchglare.response.brightness_table`), 2–3× faster.
+            of the fit (:mod:`~torchglare.response.brightness_table`), 1.5–2× faster.
         photoreceptor: ``"cone"`` (B^p, from Eq. 8) or ``"rod"`` (B^s, from Eq. 9). Rod stimulus
             is not clamped here; Eq. 16's bleaching clamp lives in
             :func:`~torchglare.response.combined_brightness`.
