@@ -136,6 +136,23 @@ def test_one_pass_frame_equals_the_exact_path_within_the_tables_bound(settings, 
     assert not torch.equal(got, exact32)  # the one pass was taken
 
 
+def test_one_pass_takes_settings_per_image_as_each_image_alone():
+    """Settings of shape (B, 1, 1, 1) (RandomGlare's per-sample references and sensitivities): each
+    image as if it were rendered alone with its numbers, and as the exact path within the bound."""
+    lms, rod = rgb_to_stimulus(_frame(batch=2))
+    per_image = dict(ref_black=torch.tensor([0.0, 0.05]), ref_white=torch.tensor([300.0, 40.0]),
+                     k_cone=torch.tensor([1.0, 0.5]), k_rod=torch.tensor([2.0, 1.0]))
+    settings = {k: v.view(2, 1, 1, 1) for k, v in per_image.items()}
+    got = glare_response(lms, rod, **settings, rod_saturation=5.0, check_finite=False)
+    for i in range(2):
+        alone = glare_response(lms[i : i + 1], rod[i : i + 1], **{k: float(v[i]) for k, v in per_image.items()},
+                               rod_saturation=5.0)
+        assert torch.equal(got[i : i + 1], alone)
+    exact = glare_response(lms.clone().requires_grad_(), rod, **settings, rod_saturation=5.0, check_finite=False).detach()
+    assert not torch.equal(got, exact)
+    torch.testing.assert_close(got, exact, rtol=2e-5, atol=4e-5)
+
+
 def test_one_pass_srgb_is_kornias_curve_on_its_linear_values():
     lms, rod = rgb_to_stimulus(_frame(batch=1))
     linear = glare_response(lms, rod, ref_white=300.0, encoding="linear")

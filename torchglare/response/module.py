@@ -188,7 +188,7 @@ class GlareResponse(nn.Module):
             training loops and for ``torch.compile(fullgraph=True)``. Under ``torch.compile`` the
             stage is written per channel so that it compiles to one loop over the pixels. Eagerly on
             the CPU, a float32 frame of more than 16384 pixels that needs no gradient, with settings
-            and background that are single numbers, takes one sweep over cache-sized pixel blocks
+            and background that are numbers (or one per image), takes one sweep over cache-sized pixel blocks
             (:mod:`~torchglare.response.one_pass`; brightness by the chord table of
             :mod:`~torchglare.response.brightness_table`, within 7e-5 levels of the fit): 2–3× faster;
             it differs from the exact path by that bound carried through Eq. 17–18 (8e-6 of display

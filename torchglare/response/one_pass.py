@@ -49,11 +49,15 @@ _SRGB_THRESHOLD = 0.0031308  # kornia.color.linear_rgb_to_rgb's
 _LOWEST = -torch.finfo(torch.float32).max
 
 
-def _number(value) -> float | None:
-    """``value`` as a Python float if it is a number or a one-element tensor, else None."""
-    if isinstance(value, torch.Tensor):
-        return float(value) if value.numel() == 1 else None
-    return float(value)
+def _per_image(value, lms: torch.Tensor) -> list[float] | None:
+    """``value`` as one Python float per image of ``lms`` (``(*, 3, H, W)``): a number, a one-element
+    tensor, or a tensor of shape ``(*, 1, 1, 1)`` with ``lms``'s leading shape; else None."""
+    images = lms[..., 0, 0, 0].numel()
+    if not isinstance(value, torch.Tensor) or value.numel() == 1:
+        return [float(value)] * images
+    if value.dim() == lms.dim() and value.shape[-3:] == (1, 1, 1) and value.shape[:-3] == lms.shape[:-3]:
+        return value.detach().reshape(-1).tolist()
+    return None
 
 
 def _exact_level(x: float, photoreceptor: str) -> float:
@@ -75,26 +79,26 @@ def _coefficients(matrix: torch.Tensor, values: dict) -> tuple[torch.Tensor, tor
     return (torch.cat([m, rows], 1) / span).float(), (-rows * (b_black / span)).float()
 
 
-def _eligible(lms: torch.Tensor, rod: torch.Tensor, settings: dict) -> dict | None:
-    """The settings as Python floats where the one-pass path applies, else None."""
+def _eligible(lms: torch.Tensor, rod: torch.Tensor, settings: dict) -> list[dict] | None:
+    """The settings of each image as Python floats where the one-pass path applies, else None."""
     if not (_table_applies(lms, *settings.values()) and _table_applies(rod, *settings.values())):
         return None
     if lms.dim() < 3 or rod.shape[:-3] != lms.shape[:-3] or rod.shape[-2:] != lms.shape[-2:] or rod.shape[-3] != 1:
         return None
     if 4 * lms[..., 0, :, :].numel() <= 2 * _CHUNK:  # small inputs: the exact path (no table)
         return None
-    values = {name: _number(value) for name, value in settings.items()}
-    if any(v is None or math.isnan(v) for v in values.values()):
+    per_image = {name: _per_image(value, lms) for name, value in settings.items()}
+    if any(v is None or any(math.isnan(x) for x in v) for v in per_image.values()):
         return None
-    return values
+    return [dict(zip(per_image, image)) for image in zip(*per_image.values())]
 
 
 def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor, encoding: str, *, ref_black,
                       ref_white, background, background_rod, k_cone, k_rod, rod_saturation) -> torch.Tensor | None:
     """Display RGB of Eq. 16–18 (and the sRGB curve for ``encoding="srgb"``) in one sweep, or None
     where it does not apply: not float32, not the CPU, under ``torch.compile``, a gradient to keep, a
-    setting or background that is not a single number, a rod stimulus that broadcasts, or a frame of
-    at most 16384 pixels. One thread (:data:`BLOCK_PIXELS`).
+    setting or background that is neither a number nor one per image (``(*, 1, 1, 1)``), a rod
+    stimulus that broadcasts, or at most 16384 pixels in all. One thread (:data:`BLOCK_PIXELS`).
 
     Shape:
         - ``lms``: ``(*, 3, H, W)``; ``rod``: ``(*, 1, H, W)``, the same leading shape.
@@ -106,25 +110,23 @@ def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor
     values = _eligible(lms, rod, settings)
     if values is None:
         return None
-    weights, bias = _coefficients(matrix, values)
-    sweep = _Sweep(values)
     pixels = lms.shape[-2] * lms.shape[-1]
     out = torch.empty(lms.shape, dtype=torch.float32)
-    rgb = out.view(-1, 3, pixels)
     stimulus = _joint_view(lms, rod)
     step = BLOCK_PIXELS
     if stimulus is not None:  # one (4, n) view per block: one pass for the four channels' step 1
-        inputs = [(x,) for image in stimulus.view(-1, 4, pixels) for x in image.split(step, -1)]
+        images = [[(x,) for x in image.split(step, -1)] for image in stimulus.view(-1, 4, pixels)]
     else:
-        inputs = [pair for image, rods in zip(lms.reshape(-1, 3, pixels), rod.reshape(-1, pixels))
-                  for pair in zip(image.split(step, -1), rods.split(step))]
-    outputs = [y for image in rgb for y in image.split(step, -1)]
-
+        images = [list(zip(image.split(step, -1), rods.split(step)))
+                  for image, rods in zip(lms.reshape(-1, 3, pixels), rod.reshape(-1, pixels))]
     space = _Workspace(step)
-    for x, y in zip(inputs, outputs):
-        torch.addmm(bias, weights, sweep.levels(space.take(y.shape[-1]), *x), out=y)
-        if encoding == "srgb":
-            _srgb_(y)
+    for inputs, rgb, image_values in zip(images, out.view(-1, 3, pixels), values):
+        weights, bias = _coefficients(matrix, image_values)
+        sweep = _Sweep(image_values)
+        for x, y in zip(inputs, rgb.split(step, -1)):
+            torch.addmm(bias, weights, sweep.levels(space.take(y.shape[-1]), *x), out=y)
+            if encoding == "srgb":
+                _srgb_(y)
     return out
 
 
