@@ -16,6 +16,7 @@ from ._checks import as_like, check_luminance, check_scalar_or_tensor
 from .colour import mix_channels
 from .combine import combined_brightness_unchecked
 from .display import display_unchecked
+from .one_pass import one_pass_response
 from .stimulus import _check_rgb, stimulus_from_matrix, stimulus_matrix
 
 __all__ = ["GlareResponse", "glare_response", "ENCODINGS", "DEFAULT_ENCODING", "resolve_encoding"]
@@ -87,6 +88,10 @@ def _respond(lms, rod, background, background_rod, settings: dict, matrix: torch
     if torch.compiler.is_compiling():
         rgb = _fused(lms, rod, args, matrix)
     else:
+        names = ("ref_black", "ref_white", "background", "background_rod", "k_cone", "k_rod", "rod_saturation")
+        rgb = one_pass_response(lms, rod, matrix, encoding, **dict(zip(names, args)))
+        if rgb is not None:  # a float32 CPU frame without gradient: the sRGB curve is applied too
+            return rgb
         rgb = mix_channels(matrix, display_unchecked(lms, rod, *args)[0])
     if encoding == "srgb":
         rgb = kornia.color.linear_rgb_to_rgb(rgb)
@@ -181,7 +186,13 @@ class GlareResponse(nn.Module):
             and ``B(ref_white) > B(ref_black)``. Each check is one reduction and one host
             synchronisation (a graph break under ``torch.compile``); set ``False`` inside
             training loops and for ``torch.compile(fullgraph=True)``. Under ``torch.compile`` the
-            stage is written per channel so that it compiles to one loop over the pixels.
+            stage is written per channel so that it compiles to one loop over the pixels. Eagerly on
+            the CPU, a float32 frame of more than 16384 pixels that needs no gradient, with settings
+            and background that are numbers (or one per image), takes one sweep over cache-sized pixel blocks
+            (:mod:`~torchglare.response.one_pass`; brightness by the chord table of
+            :mod:`~torchglare.response.brightness_table`, within 7e-5 levels of the fit): 2–3× faster;
+            it differs from the exact path by that bound carried through Eq. 17–18 (8e-6 of display
+            white for references 90 levels apart).
 
     Shape:
         - ``lms``: ``(*, 3, H, W)`` cone stimulus, cd/m².
