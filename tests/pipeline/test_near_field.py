@@ -150,23 +150,16 @@ def test_block_maxima_equal_max_pooling():
         assert torch.equal(_block_max(x, b), ref)
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_planes_side_by_side_in_inference_mode_and_under_no_grad(threads):
-    """The near field and the plain spectrum run their channel planes on worker threads: the result is the
-    float64 reference in inference mode (worker threads write the caller's inference tensors) and under
-    no_grad, with one thread or two."""
+def test_planes_in_inference_mode_and_under_no_grad():
+    """The near field and the plain spectrum write each channel plane into a result made in the call: the
+    float64 reference in inference mode and under no_grad."""
     k = _kernel(2 * 21 + 1, channels=2)
     x = _scene()
     ref = fft_convolve(x, k)
-    old = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        for mode in (torch.inference_mode, torch.no_grad):
-            with mode():
-                near = NearField(k, H, W, torch.float64, core_radius=5, split=True)(x, torch.full((2, 2, 1, 1), 1.0,
-                                                                                                  dtype=torch.float64))
-                plain = KernelSpectrum(k, H, W)(x)
-            for got in (near, plain):
-                assert torch.allclose(got, ref, rtol=1e-10, atol=1e-12 * float(ref.max()))
-    finally:
-        torch.set_num_threads(old)
+    for mode in (torch.inference_mode, torch.no_grad):
+        with mode():
+            near = NearField(k, H, W, torch.float64, core_radius=5, split=True)(x, torch.full((2, 2, 1, 1), 1.0,
+                                                                                              dtype=torch.float64))
+            plain = KernelSpectrum(k, H, W)(x)
+        for got in (near, plain):
+            assert torch.allclose(got, ref, rtol=1e-10, atol=1e-12 * float(ref.max()))

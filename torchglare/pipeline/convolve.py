@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
@@ -11,7 +10,7 @@ from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
 __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
-           "rfft2_planes", "for_each_plane", "image_of_spectrum", "inverse_on_image"]
+           "rfft2_planes", "image_of_spectrum", "inverse_on_image"]
 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
@@ -83,31 +82,6 @@ def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     buf, view = padded_buffer(x, padded)
     view.copy_(x)
     return rfft2_planes(buf)
-
-
-def for_each_plane(lead: tuple[int, ...], work, device) -> None:
-    """``work(idx, slot)`` for every index ``idx`` of the leading shape ``lead``, on the CPU spread over
-    ``min(torch.get_num_threads(), planes)`` threads (``slot``: the thread's number, for its own buffers),
-    elsewhere in order (``slot`` 0). Planes run side by side rather than each op over both cores: on the
-    shared 2-core machine 25–30 % faster for a 1080p frame's four channels (each op's thread-pool round
-    waits for its slowest thread). Grad and inference mode are those of the caller (both are per thread);
-    ``work`` must write only its own plane's outputs.
-    """
-    indices = list(itertools.product(*(range(n) for n in lead)))
-    workers = min(torch.get_num_threads(), len(indices)) if torch.device(device).type == "cpu" else 1
-    if workers <= 1 or torch.compiler.is_compiling():
-        for idx in indices:
-            work(idx, 0)
-        return
-    grad, inference = torch.is_grad_enabled(), torch.is_inference_mode_enabled()
-
-    def run(slot: int) -> None:
-        with torch.inference_mode(inference), torch.set_grad_enabled(grad):
-            for idx in indices[slot::workers]:
-                work(idx, slot)
-
-    with ThreadPoolExecutor(workers) as pool:
-        list(pool.map(run, range(workers)))
 
 
 def image_of_spectrum(spectrum: torch.Tensor, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:
@@ -210,21 +184,14 @@ class KernelSpectrum:
         kernel = torch.broadcast_to(self.spectrum, (*lead, *self.spectrum.shape[-2:]))
         src = torch.broadcast_to(image, (*lead, h, w))
         out = torch.empty(*lead, h, w, dtype=image.dtype, device=image.device)
-        bufs = {}
-
-        def plane(idx, slot: int) -> None:
-            key = ("plane", slot, self.padded, image.dtype, image.device)
-            if slot not in bufs:
-                bufs[slot] = self.work.take(key, lambda: padded_buffer(image.reshape(-1, h, w)[0], self.padded)[0])
-            buf = bufs[slot]
+        key = ("plane", self.padded, image.dtype, image.device)
+        buf = self.work.take(key, lambda: padded_buffer(image.reshape(-1, h, w)[0], self.padded)[0])
+        for idx in itertools.product(*(range(n) for n in lead)):
             buf[:h, :w].copy_(src[idx])  # the margins are still zero
             spec = torch.fft.rfft2(buf)
             spec = spec.mul_(kernel[idx]) if spec.dtype == kernel.dtype else spec * kernel[idx]
             out[idx].copy_(image_of_spectrum(spec, self.padded, h, w))
-
-        for_each_plane(lead, plane, image.device)
-        for slot, buf in bufs.items():
-            self.work.give(("plane", slot, self.padded, image.dtype, image.device), buf)
+        self.work.give(key, buf)
         return out
 
 

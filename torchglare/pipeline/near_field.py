@@ -30,8 +30,8 @@ import torch
 import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
-from .convolve import (KernelSpectrum, for_each_plane, image_of_spectrum, inverse_on_image, padded_buffer,
-                       rfft2_planes, wrapped_spectrum)
+from .convolve import (KernelSpectrum, image_of_spectrum, inverse_on_image, padded_buffer, rfft2_planes,
+                       wrapped_spectrum)
 from .workspace import Workspace
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
@@ -196,18 +196,15 @@ class NearField:
         src = torch.broadcast_to(sources, (*lead, h, w))
         lev = torch.broadcast_to(level, (*lead, 1, 1))
         first = sources.reshape(-1, h, w)[0]
-        keys = lambda slot: [(name, slot, full.padded, sources.dtype, sources.device)  # noqa: E731
-                             for name in ("dim plane", "bright plane")]
-        bufs = {}
+        keys = [(name, full.padded, sources.dtype, sources.device) for name in ("dim plane", "bright plane")]
+        dim_buf, bright_buf = (self.work.take(k, lambda: padded_buffer(first, full.padded)[0]) for k in keys)
+        dim, bright = dim_buf[:h, :w], bright_buf[:h, :w]
         out = torch.empty(*lead, h, w, dtype=sources.dtype, device=sources.device)
         b = self.tile
         peaks = torch.empty(*lead, -(-h // b), -(-w // b), dtype=torch.bool, device=sources.device)
-
-        def plane(idx, slot: int) -> None:
-            if slot not in bufs:
-                bufs[slot] = [self.work.take(k, lambda: padded_buffer(first, full.padded)[0]) for k in keys(slot)]
-            dim_buf, bright_buf = bufs[slot]
-            dim, bright = dim_buf[:h, :w], bright_buf[:h, :w]
+        # planes in order, each op over all threads: on the idle 2-core machine 15-25 % faster than planes side
+        # by side on single-threaded workers (which win by 25-45 % when the other core is busy)
+        for idx in itertools.product(*(range(n) for n in lead)):
             torch.minimum(src[idx], lev[idx], out=dim)
             torch.sub(src[idx], dim, out=bright)
             peaks[idx] = _block_max(bright, b) > 0
@@ -218,11 +215,8 @@ class NearField:
                 out[idx].copy_(image)
             else:
                 add(idx, out[idx], image)
-
-        for_each_plane(lead, plane, sources.device)
-        for slot, pair in bufs.items():
-            for k, buf in zip(keys(slot), pair):
-                self.work.give(k, buf)
+        for k, buf in zip(keys, (dim_buf, bright_buf)):
+            self.work.give(k, buf)
         return out, peaks.reshape(-1, *peaks.shape[-3:]).any(-3).nonzero()
 
     def _add_core(self, out: torch.Tensor, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor) -> torch.Tensor:
