@@ -255,12 +255,14 @@ class NearField:
             core = core[tiles[:, 0]]
         size = b + 2 * r
         spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., :size, :size]
-        rows, cols, inside = self._window(tiles, -r, size)
-        c = flat_out.shape[-3]
-        index = (tiles[:, 0, None, None, None], torch.arange(c, device=tiles.device)[None, :, None, None],
-                 rows[:, None, :, None], cols[:, None, None, :])
-        values = spread.to(flat_out.dtype) * inside[:, None]
-        return flat_out.index_put_(index, values, accumulate=True)
+        spread = spread.to(flat_out.dtype)
+        h, w = self.height, self.width
+        # the windows overlap: added one by one (an accumulating index_put_ of them all is 4× slower on the CPU)
+        for k, (i, ty, tx) in enumerate(tiles.tolist()):
+            y0, x0 = ty * b - r, tx * b - r
+            ys, xs, ye, xe = max(y0, 0), max(x0, 0), min(y0 + size, h), min(x0 + size, w)
+            flat_out[i, :, ys:ye, xs:xe] += spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]
+        return flat_out
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
