@@ -267,3 +267,16 @@ def test_only_a_smooth_tail_is_split():
     # the fovea depiction continues the needles into the tail: not smooth
     assert _smooth_from(SimpleNamespace(info={"tail": {"size": 383, "computed": 15}, "depiction": {"mode": "fovea"}})) is None
     assert _smooth_from(None) is None
+
+
+def test_far_field_added_when_the_near_field_falls_back_to_float64():
+    """Bright pixels everywhere (level 0): the near field drops its float32 planes for the float64 path, and
+    the far field is still added, once, to every channel."""
+    k = _kernel(2 * W - 1)
+    x = _sources(H, W)
+    ref = fft_convolve(x, k)
+    op = ff.FarFieldConvolution(k.float(), H, W, SPLIT)
+    out = op(x.float(), torch.zeros(2, 2, 1, 1)).double()
+    assert op.near.full64 is not None
+    assert torch.allclose(out.sum((-2, -1)), ref.sum((-2, -1)), rtol=1e-6)
+    assert float(((out - ref).abs() / ref.abs().clamp_min(1e-30)).max()) < 0.03

@@ -127,6 +127,7 @@ class NearField:
                 out, tiles = self._by_plane(sources, level, add)
                 if tiles.shape[0] <= limit:
                     return self._add_core(out, sources, level, tiles)
+                # bright pixels nearly everywhere: this call's float32 result is dropped, float64 from now on
             self.full64 = KernelSpectrum(self._near64, self.height, self.width)
         out = self.full64(sources.to(torch.float64)).to(sources.dtype)
         if add is not None:
@@ -177,7 +178,7 @@ class NearField:
         for name, spec in (("dim spectrum", dspec), ("bright spectrum", bspec)):
             self.work.give((name, tuple(spec.shape), spec.dtype, spec.device), spec)
 
-    def _by_plane(self, sources: torch.Tensor, level: torch.Tensor, add=None) -> torch.Tensor:
+    def _by_plane(self, sources: torch.Tensor, level: torch.Tensor, add=None) -> tuple[torch.Tensor, torch.Tensor]:
         """``S_dim ⊛ K + S_bright ⊛ K_ring`` outside autograd graphs, one channel at a time from its parts to
         its place in the result: each plane's two padded parts (two buffers of :attr:`work`, their margins
         zero), their spectra, product and inverse (:func:`~torchglare.pipeline.convolve.inverse_on_image`'s
