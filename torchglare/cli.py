@@ -142,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.code or 0) if not isinstance(e.code, str) else 2
     from .errors import ParameterError, ShapeError, UndersampledError
 
+    from .memory import large_blocks_from_heap
+
+    large_blocks_from_heap()  # the process is ours: big FFT temporaries from the heap, not fresh mappings
     previous = warnings.showwarning
     warnings.showwarning = _warning
     name = f"torchglare {args.command}"
