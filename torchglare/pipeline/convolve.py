@@ -10,7 +10,7 @@ from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
 __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", "padded_rfft2",
-           "rfft2_planes", "image_of_spectrum", "inverse_on_image"]
+           "image_of_spectrum", "inverse_on_image"]
 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
@@ -57,31 +57,11 @@ def padded_buffer(x: torch.Tensor, padded: tuple[int, int]) -> tuple[torch.Tenso
     return buf, buf[..., :h, :w]
 
 
-def rfft2_planes(x: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-    """``torch.fft.rfft2(x)`` one ``(H, W)`` plane at a time, into ``out`` if given (its ``(*, H, W // 2 + 1)``
-    complex buffer). On the CPU a batched call is about 1.9× slower than its planes one by one on 2 cores
-    (pocketfft's column pass then strides across the whole batch); in an autograd graph, elsewhere, or
-    for a single plane, the batched call.
-
-    Shape:
-        ``(*, H, W)`` real → ``(*, H, W // 2 + 1)`` complex.
-    """
-    planes = x.shape[:-2].numel()
-    if x.device.type != "cpu" or planes <= 1 or (torch.is_grad_enabled() and x.requires_grad):
-        return torch.fft.rfft2(x) if out is None else torch.fft.rfft2(x, out=out)
-    if out is None:
-        out = torch.empty(*x.shape[:-1], x.shape[-1] // 2 + 1, dtype=(1j * x.new_zeros(())).dtype, device=x.device)
-    flat_x, flat_out = x.reshape(planes, *x.shape[-2:]), out.view(planes, *out.shape[-2:])
-    for i in range(planes):
-        torch.fft.rfft2(flat_x[i], out=flat_out[i])
-    return out
-
-
 def padded_rfft2(x: torch.Tensor, padded: tuple[int, int]) -> torch.Tensor:
     """``torch.fft.rfft2(x, s=padded)`` (zeros after ``x``) with one pass to build the padded input."""
     buf, view = padded_buffer(x, padded)
     view.copy_(x)
-    return rfft2_planes(buf)
+    return torch.fft.rfft2(buf)
 
 
 def image_of_spectrum(spectrum: torch.Tensor, padded: tuple[int, int], height: int, width: int) -> torch.Tensor:

@@ -395,10 +395,13 @@ class Glare(nn.Module):
         return plan
 
     @staticmethod
-    def _equivalent_pixels(y: torch.Tensor, threshold: float) -> float:
-        """The sources' light in pixels of the brightest one's luminance (the largest over the batch)."""
-        peak = float(y.max())
-        return float(((y * (y >= threshold)).flatten(1).sum(1) / peak).max()) if peak > 0 else 0.0
+    def _equivalent_pixels(y: torch.Tensor, threshold: float, mask: torch.Tensor | None = None,
+                           peak: float | None = None) -> float:
+        """The sources' light in pixels of the brightest one's luminance (the largest over the batch);
+        ``mask`` (``y >= threshold``) and ``peak`` (``y.max()``) where the caller has them."""
+        peak = float(y.max()) if peak is None else peak
+        mask = y >= threshold if mask is None else mask
+        return float(((y * mask).flatten(1).sum(1) / peak).max()) if peak > 0 else 0.0
 
     def psf_for(self, plan: GlarePlan, device=None) -> SpectralPSF:
         """The spectral PSF of ``plan`` (held in memory for the next call with the same plan)."""
@@ -472,7 +475,7 @@ class Glare(nn.Module):
         peak = float(y.max())
         mask = (y >= threshold).to(stim.dtype)
         n_src = int(mask.sum())
-        equivalent = float(((y * mask).flatten(1).sum(1) / peak).max()) if peak > 0 and n_src else 0.0
+        equivalent = self._equivalent_pixels(y, threshold, mask, peak) if n_src else 0.0
         plan = None
         if psf is None:
             plan = self._plan(image, y, adaptation, eye, threshold, peak, equivalent)

@@ -27,11 +27,9 @@ from __future__ import annotations
 import itertools
 
 import torch
-import torch.nn.functional as F
 
 from ..optics.czt import next_fast_len
-from .convolve import (KernelSpectrum, image_of_spectrum, inverse_on_image, padded_buffer, rfft2_planes,
-                       wrapped_spectrum)
+from .convolve import KernelSpectrum, image_of_spectrum, inverse_on_image, padded_buffer, wrapped_spectrum
 from .workspace import Workspace
 
 __all__ = ["BRIGHT_FACTOR", "CORE_RADIUS", "NearField", "bright_level"]
@@ -102,7 +100,7 @@ class NearField:
         self.tile_fft = next_fast_len(self.tile + 2 * r)
         self.core = torch.fft.rfft2(core, s=(self.tile_fft, self.tile_fft))
         self._near64 = near  # for the float64 fallback, prepared when first needed
-        self.work = Workspace()  # the padded parts and their spectra, reused between calls
+        self.work = Workspace()  # the padded planes of the parts, reused between calls
 
     @property
     def nbytes(self) -> int:
@@ -137,46 +135,13 @@ class NearField:
         return out
 
     def _parts(self, sources: torch.Tensor, level: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(S_dim, S_bright)`` written straight into the FFT's zero-padded inputs (``(*B, C, P_y, P_x)``;
-        their ``H × W`` corners are the parts), taken from :attr:`work` outside an autograd graph (their
-        margins stay zero: only the corners are written). In a graph, the parts are formed as usual and copied."""
-        if torch.is_grad_enabled() and (sources.requires_grad or level.requires_grad):
-            (dim_buf, dim), (bright_buf, bright) = (padded_buffer(sources, self.full.padded) for _ in range(2))
-            d = torch.minimum(sources, level)
-            dim.copy_(d)
-            bright.copy_(sources - d)
-            return dim_buf, bright_buf
-        key = (tuple(sources.shape), sources.dtype, sources.device)
-        dim_buf, bright_buf = (self.work.take((name, key), lambda: padded_buffer(sources, self.full.padded)[0])
-                               for name in ("dim", "bright"))
-        h, w = self.height, self.width
-        dim = dim_buf[..., :h, :w]
-        torch.minimum(sources, level, out=dim)
-        torch.sub(sources, dim, out=bright_buf[..., :h, :w])
+        """``(S_dim, S_bright)`` in the FFT's zero-padded inputs (``(*B, C, P_y, P_x)``; their ``H × W``
+        corners are the parts): the batched path of :meth:`split` (autograd graphs)."""
+        (dim_buf, dim), (bright_buf, bright) = (padded_buffer(sources, self.full.padded) for _ in range(2))
+        d = torch.minimum(sources, level)
+        dim.copy_(d)
+        bright.copy_(sources - d)
         return dim_buf, bright_buf
-
-    def _spectra(self, dim: torch.Tensor, bright: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``rfft2`` of the padded parts, into buffers of :attr:`work` outside an autograd graph."""
-        if torch.is_grad_enabled() and (dim.requires_grad or bright.requires_grad):
-            return torch.fft.rfft2(dim), torch.fft.rfft2(bright)
-        shape = (*dim.shape[:-1], dim.shape[-1] // 2 + 1)
-        cdtype = (1j * torch.zeros((), dtype=dim.dtype)).dtype
-        out = []
-        for name, part in (("dim spectrum", dim), ("bright spectrum", bright)):
-            buf = self.work.take((name, shape, cdtype, dim.device), lambda: torch.empty(shape, dtype=cdtype, device=dim.device))
-            out.append(rfft2_planes(part, buf))
-        return out[0], out[1]
-
-    def _give_back(self, sources: torch.Tensor, buffers) -> None:
-        """Return :meth:`_parts`' and :meth:`_spectra`' buffers to :attr:`work` (those it lent)."""
-        if torch.is_grad_enabled() and any(b.requires_grad for b in buffers):
-            return
-        key = (tuple(sources.shape), sources.dtype, sources.device)
-        dim, bright, dspec, bspec = buffers
-        self.work.give(("dim", key), dim)
-        self.work.give(("bright", key), bright)
-        for name, spec in (("dim spectrum", dspec), ("bright spectrum", bspec)):
-            self.work.give((name, tuple(spec.shape), spec.dtype, spec.device), spec)
 
     def _by_plane(self, sources: torch.Tensor, level: torch.Tensor, add=None) -> tuple[torch.Tensor, torch.Tensor]:
         """``S_dim ⊛ K + S_bright ⊛ K_ring`` outside autograd graphs, one channel at a time from its parts to
@@ -268,11 +233,9 @@ class NearField:
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
         the level, or a mask of it; its ``H × W`` corner if larger) is not zero."""
-        b = self.tile
         bright = bright[..., : self.height, : self.width].detach()
-        any_channel = bright.reshape(-1, *bright.shape[-3:]).amax(-3, keepdim=True).to(torch.float32)
-        peak = F.max_pool2d(any_channel, b, stride=b, ceil_mode=True)
-        return (peak[:, 0] > 0).nonzero()
+        any_channel = bright.reshape(-1, *bright.shape[-3:]).amax(-3)
+        return torch.stack([_block_max(plane, self.tile) for plane in any_channel]).gt(0).nonzero()
 
     def split(self, sources: torch.Tensor, level: torch.Tensor, tiles: torch.Tensor | None = None,
               parts: tuple[torch.Tensor, torch.Tensor] | None = None, add=None) -> torch.Tensor:
@@ -284,15 +247,12 @@ class NearField:
             tiles = self._tiles(bright)
         h, w = self.height, self.width
         full = self.full
-        dspec, bspec = self._spectra(dim, bright)
-        out = inverse_on_image([(dspec, full.spectrum), (bspec, self.ring)], full.padded, h, w, add)
-        buffers = (dim, bright, dspec, bspec)
-        bright = bright[..., :h, :w]
+        terms = [(torch.fft.rfft2(dim), full.spectrum), (torch.fft.rfft2(bright), self.ring)]
+        out = inverse_on_image(terms, full.padded, h, w, add)
         if tiles.shape[0] == 0:
-            self._give_back(sources, buffers)
             return out
+        bright = bright[..., :h, :w]
         lead = out.shape[:-3]
         flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
         blocks = self._gather(flat_bright, tiles, 0, self.tile).to(torch.float64)
-        self._give_back(sources, buffers)  # the bright part's tiles are copied out: its buffer is free
         return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])
