@@ -8,6 +8,7 @@ import math
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from torchglare import optics, spectral
 from torchglare.eye import Eye, Particles
@@ -93,17 +94,25 @@ def test_interpolation_added_in_place_equals_interpolate_and_add():
                 assert torch.allclose(x, ref, rtol=1e-6 if dtype == torch.float32 else 1e-14, atol=0)
 
 
-def test_float32_splat_by_one_convolution_matches_the_separable_splat():
-    """The float32 splat (one strided conv2d with the tents' outer product) against the float64 one by two
-    matrix products: a wrong offset of the taps or of the padding moves light between nodes."""
+def test_splat_matches_one_strided_convolution_with_the_2d_tent():
+    """The separable splat (matrix products per axis) against an independent one: a strided ``conv2d``
+    with the tents' outer product (2s × 2s taps, borders zero-padded by 3s/2, so node j's pixels start
+    at s·j − 3s/2), in float64 and float32, with and without a gradient: a wrong weight, offset or
+    ghost node moves light between nodes."""
     g = torch.Generator().manual_seed(5)
     for s in (2, 4, 8):
         x = torch.rand(2, 3, 5 * s, 7 * s, dtype=torch.float64, generator=g)
         x[0, 1, 0, 0] = x[1, 2, -1, -1] = 50.0  # corner pixels: their ghost nodes
-        ref = ff._splat(x, ff._tent(s, torch.float64, None))
+        t = ff._tent(s, torch.float64, None)
+        taps = (t[:, None] * t[None, :])[None, None]
+        ref = F.conv2d(x.reshape(-1, 1, 5 * s, 7 * s), taps, stride=s, padding=3 * s // 2)[:, 0].reshape(2, 3, 7, 9)
+        assert torch.allclose(ff._splat(x, t), ref, rtol=1e-13, atol=0)
         got = ff._splat(x.float(), ff._tent(s, torch.float32, None))
         assert got.dtype == torch.float32 and got.shape == ref.shape == (2, 3, 7, 9)
         assert torch.allclose(got.double(), ref, rtol=1e-6, atol=1e-6 * float(ref.max()))
+        xg = x.clone().requires_grad_(True)
+        ff._splat(xg, t).sum().backward()
+        assert torch.allclose(xg.grad, torch.ones_like(x))  # every pixel's light lands on the nodes once
 
 
 def test_coarse_kernel_keeps_the_light_exactly():

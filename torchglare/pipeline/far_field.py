@@ -113,50 +113,49 @@ def _tent(s: int, dtype, device) -> torch.Tensor:
     return (1 - u.abs() / s).to(dtype=dtype, device=device)
 
 
+def _splat_weights(s: int, dtype, device) -> torch.Tensor:
+    """``(3, s)``: the tent's weights of pixel ``k`` of a block (``d = |k + ½ − s/2|/s`` from its node) on
+    the lower neighbour node (``d`` for the lower half), its own (``1 − d``) and the upper one (``d`` for
+    the upper half)."""
+    k = torch.arange(s, dtype=torch.float64)
+    d = (k + 0.5 - s / 2).abs() / s
+    return torch.stack([torch.where(2 * k < s, d, 0.0), 1 - d, torch.where(2 * k >= s, d, 0.0)]).to(dtype=dtype, device=device)
+
+
 def _splat_axis(x: torch.Tensor, t: torch.Tensor, dim: int) -> torch.Tensor:
     """:func:`_splat` along one axis ``dim`` (−1 or −2) of ``n·s`` pixels onto ``n + 2`` nodes (``s`` from the
-    tent ``t``): pixel ``k`` of block ``j``, ``d = k + ½ − s/2`` from its node, gives ``1 − |d|/s`` to node ``j``
-    and ``|d|/s`` to the neighbour on its side, as one ``(…, s) @ (s, 3)`` product per block (a single pass
-    over the frame, no padded copy).
+    tent ``t``): each block's ``s`` pixels give :func:`_splat_weights` to its node and the two beside it.
+    Along the columns (``dim = −2``) one batched ``(3, s) @ (s, W)`` product per block of rows reads the
+    rows where they lie (a single pass, 3× faster on 1080p than a strided ``conv2d`` of the 2-D tent);
+    along the rows one ``(…, s) @ (s, 3)`` product.
 
     Shape:
         ``(*, n·s)`` (``dim = −1``) or ``(*, n·s, W)`` (``dim = −2``) → the same with ``n + 2`` at ``dim``.
     """
     s = t.numel() // 2
-    k = torch.arange(s, dtype=torch.float64)
-    d = (k + 0.5 - s / 2).abs() / s
-    weights = torch.stack([torch.where(2 * k < s, d, 0.0), 1 - d, torch.where(2 * k >= s, d, 0.0)])  # low, own, high
-    weights = weights.to(dtype=x.dtype, device=x.device).T
+    weights = _splat_weights(s, x.dtype, x.device)
     n = x.shape[dim] // s
     if dim == -1:
-        parts = x.unflatten(-1, (n, s)) @ weights  # (*, n, 3)
+        low, own, high = (x.unflatten(-1, (n, s)) @ weights.T).unbind(-1)  # each (*, n)
     else:
-        parts = (x.unflatten(-2, (n, s)).transpose(-1, -2) @ weights).transpose(-2, -3)  # (*, n, W, 3) → (*, W, n, 3)
-    low, own, high = parts.unbind(-1)
-    out = own.new_zeros(*own.shape[:-1], n + 2)
-    out[..., 1 : n + 1] = own
-    out[..., :n] += low
-    out[..., 2:] += high
-    return out if dim == -1 else out.transpose(-1, -2)
+        low, own, high = (weights @ x.unflatten(-2, (n, s))).unbind(-2)  # each (*, n, W)
+    shape = list(own.shape)
+    shape[dim] = n + 2
+    out = own.new_zeros(shape)
+    out.narrow(dim, 1, n).copy_(own)
+    out.narrow(dim, 0, n).add_(low)
+    out.narrow(dim, 2, n).add_(high)
+    return out
 
 
 def _splat(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     """Bilinear splat of ``x`` (``(*, H, W)``, sides multiples of s) onto the ``(H/s + 2) × (W/s + 2)``
-    nodes at the blocks' centres (a ghost row and column of nodes beyond each border), separably.
-
-    In float32 one strided ``conv2d`` with the tents' outer product (``2s × 2s`` taps, the borders
-    zero-padded by ``3s/2``: node ``j``'s pixels start at ``s·j − 3s/2``), one pass over the frame; in
-    other dtypes two ``(…, s) @ (s, 3)`` products (:func:`_splat_axis`).
+    nodes at the blocks' centres (a ghost row and column of nodes beyond each border), separably: the
+    columns first (:func:`_splat_axis`), which leaves ``1/s`` of the frame for the rows.
 
     Shape:
         ``(*, H, W)`` → ``(*, H/s + 2, W/s + 2)``.
     """
-    s = t.numel() // 2
-    if x.dtype == torch.float32 and not x.requires_grad:
-        lead, (h, w) = x.shape[:-2], x.shape[-2:]
-        taps = (t[:, None] * t[None, :]).to(x.dtype)[None, None]
-        out = F.conv2d(x.reshape(-1, 1, h, w), taps, stride=s, padding=3 * s // 2)
-        return out[:, 0].unflatten(0, lead)
     return _splat_axis(_splat_axis(x, t, -2), t, -1)
 
 

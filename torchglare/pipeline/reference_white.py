@@ -63,11 +63,11 @@ def saturation_white(luminance: torch.Tensor, fraction: float = SATURATED_FRACTI
     """
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
-    flat = luminance.detach().reshape(-1).to(torch.float64)
+    flat = luminance.detach().reshape(-1)
     if flat.numel() == 0:
         return 0.0
     k = max(1, min(flat.numel(), int(round((1.0 - fraction) * flat.numel()))))
-    return float(flat.kthvalue(k).values)
+    return float(flat.kthvalue(k).values)  # in the input's dtype: the same value as its float64 copy's
 
 
 DARK_TARGET = ((0.1, 0.18), (10.0, 1.0))
