@@ -21,14 +21,15 @@ ratio to the unit, timed in the same round right after the call:
   convolution of the frame (:func:`~torchglare.pipeline.convolve.padded_size`,
   ``next_fast_len(H + r_y) × next_fast_len(W + r_x)``, the kernel cropped to ``2H − 1 × 2W − 1``), for scale.
 
-The convolution stage is also timed, in the same round, as it was before the split
-(``add_glare(stim, psf.kernels, mask)``: full resolution, kernel spectrum recomputed per call).
+The convolution stage is also timed, in the same round, without the multi-resolution split
+(``add_glare(stim, psf.kernels, mask)``: full resolution, kernel spectra recomputed per call; in float32
+by the near field's bright/dim split over the whole kernel, :class:`~torchglare.pipeline.near_field.NearField`).
 
 Errors (once per scene, display values in [0, 1]): the output of the cached frame's convolution
 (the multi-resolution split where the planner's tail allows it) against the full-resolution float32
-convolution (today's) and against the full-resolution float64 convolution (the truth both
-approximate), the same PSF, source threshold and reference white; pixels more than 1/255 off;
-energy per channel of the convolution against the full-resolution float64 one.
+convolution (the bright/dim split at full resolution) and against the full-resolution float64
+convolution (the truth both approximate), the same PSF, source threshold and reference white; pixels
+more than 1/255 off; energy per channel of the convolution against the full-resolution float64 one.
 
     python -m benchmarks.pipeline_cost [--quick] [--rounds R] [--out DIR]
 
@@ -55,6 +56,7 @@ from torchglare.eye import Eye
 from torchglare.pipeline.convolve import padded_size
 import torchglare.pipeline.strided_sample as sampling
 from torchglare.pipeline.far_field import FarFieldConvolution
+from torchglare.pipeline.near_field import NearField
 from torchglare.pipeline.sources import add_glare
 from torchglare.response.colour import mix_channels
 from torchglare.scenes import night_driving
@@ -126,13 +128,19 @@ def units(h: int, w: int, m: int) -> tuple[float, float, tuple[int, int]]:
 
 def fft_floor(module: Glare, channels: int) -> tuple[float, str]:
     """Median seconds of the transforms alone of the module's prepared convolution, one plane at a time as it runs
-    them, and what they are: the near field's two forward and one inverse ``rfft2`` per channel (or one and
-    one for a full-resolution :class:`KernelSpectrum`), plus the far field's coarse pair."""
+    them, and what they are: the near field's two forward and one inverse ``rfft2`` per channel (one forward
+    where it fell back to float64, or for a full-resolution :class:`KernelSpectrum`; its bright part's is
+    skipped in a channel with no light above the level, counted here), plus the far field's coarse pair."""
     conv = next(iter(module.plans.kernels.entries.values()))[1]
+
+    def near_field(near: NearField) -> tuple:
+        return (near.full64.padded, 1) if near.full64 is not None else (near.full.padded, 2)
+
     pairs = []  # (padded size, forward transforms per channel)
     if isinstance(conv, FarFieldConvolution):
-        near = conv.near.full64 or conv.near.full
-        pairs += [(near.padded, 1 if conv.near.full64 is not None else 2), (conv.coarse.padded, 1)]
+        pairs += [near_field(conv.near), (conv.coarse.padded, 1)]
+    elif isinstance(conv, NearField):
+        pairs.append(near_field(conv))
     else:
         pairs.append((conv.padded, 1))
     planes = [(torch.rand(*p), n) for p, n in pairs]
@@ -187,8 +195,9 @@ def errors(module: Glare, info, img: torch.Tensor, fov: float, kwargs: dict) -> 
     near = "float32, the bright light's core in float64 on tiles"
     if isinstance(used, FarFieldConvolution) and used.near.full64 is not None:
         near = "float64"
-    out = {"split": (f"{used.split}, near field {near}" if isinstance(used, FarFieldConvolution)
-                     else "none (full resolution)"),
+    full = "none (full resolution" + (", float32 with the bright light's core in float64 on tiles)"
+                                      if isinstance(used, NearField) and used.full64 is None else ")")
+    out = {"split": f"{used.split}, near field {near}" if isinstance(used, FarFieldConvolution) else full,
            "energy": float(((ours - truth).abs() / src).max())}
     out["white"], out["white_all"] = float(info.ref_white), float(white_all)
     for name, x, ref in (("vs_full32", split, full32), ("vs_full64", split, full64), ("full32_vs_full64", full32, full64),
@@ -262,7 +271,7 @@ def write(out_dir: Path, rows: list[dict], metas: list[dict], header: str) -> st
     lines = ["# Glare on a 1080p frame: cost of a cached frame by stage, and the far field's error", "", header, "",
              f"Unit: one `torch.fft.rfft2` of a float32 {UNIT[0]}×{UNIT[1]} plane (issue 13's unit), median of 7, timed in "
              "each round right after the call; 'rfft2 padded' is one channel of the frame at the padded size of the "
-             "full-resolution convolution. 'convolve (full res.)' is the convolution without the split (full resolution, FFT size H + r, the kernel spectrum computed per call), timed in "
+             "full-resolution convolution. 'convolve (full res.)' is the convolution without the multi-resolution split (full resolution, FFT size H + r, float32 by the near field's bright/dim split, the kernel spectra computed per call), timed in "
              "the same round. 'FFTs alone' are the transforms of the prepared convolution by themselves, one plane at a "
              "time (what they are is under each table): the part of the convolution that no rearrangement removes. On this shared 2-core machine one call can take several times another: the best of the rounds "
              "(each column at its fastest, ratios of those) is the reproducible figure, the median what a loaded machine "

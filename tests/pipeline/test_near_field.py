@@ -163,3 +163,42 @@ def test_planes_in_inference_mode_and_under_no_grad():
             plain = KernelSpectrum(k, H, W)(x)
         for got in (near, plain):
             assert torch.allclose(got, ref, rtol=1e-10, atol=1e-12 * float(ref.max()))
+
+
+def test_full_resolution_float32_glare_keeps_dark_pixels():
+    """A kernel without a smooth far field (the fovea depiction's case) is convolved at full resolution:
+    in float32 by the bright/dim split, not by one plain float32 FFT whose round-off of the 1e5 lamps
+    lands on the 0.02 background. Channel 1 of image 1 holds no light above the level (its bright
+    part's transform is skipped); many points go into the same float32 split."""
+    from torchglare.pipeline.point_sources import PointSources
+    from torchglare.pipeline.sources import add_glare, prepare_convolution
+
+    k = _kernel(2 * 41 + 1, channels=2, p=6.0)
+    x = _scene()
+    x[1, 1] = 0.02 * (1 + 0.5 * torch.rand(H, W, dtype=torch.float64, generator=torch.Generator().manual_seed(4)))
+    weight = torch.ones(2, 1, H, W, dtype=torch.float64)
+    ref = fft_convolve(x, k)
+    dark = ref < 1.0
+    assert isinstance(prepare_convolution(k.float(), H, W), NearField)
+    assert isinstance(prepare_convolution(k, H, W), KernelSpectrum)  # float64: one FFT is exact enough
+    rel = lambda y: float(((y.double() - ref).abs() / ref)[dark].max())  # noqa: E731
+    plain = KernelSpectrum(k.float(), H, W)(x.float())
+    ours = add_glare(x.float(), k.float(), weight.float())
+    assert rel(plain) > 5e-3
+    assert rel(ours) < 1e-3
+    assert torch.allclose(ours.double().sum((-2, -1)), ref.sum((-2, -1)), rtol=1e-6)
+    # the same lamps as points (each its own compact source), more than are stamped one by one
+    y = x[:, :1]
+    points = PointSources(y.float(), 1e3, max_size=4)
+    assert points.count == 4
+    from torchglare.pipeline import sources as module
+    old = module.STAMP_SAMPLES
+    try:
+        module.STAMP_SAMPLES = 0  # every point convolved with the rest of the light
+        got = add_glare(x.float(), k.float(), weight.float(), points=points)
+    finally:
+        module.STAMP_SAMPLES = old
+    assert got.dtype == torch.float32
+    ref_points = add_glare(x, k, weight, points=PointSources(y, 1e3, max_size=4))
+    far = ref_points < 1.0
+    assert float(((got.double() - ref_points).abs() / ref_points)[far].max()) < 1e-3

@@ -18,7 +18,10 @@ pixels, :func:`bright_level`), and the near kernel ``K = K_core + K_ring`` (``K_
 
 Where the tiles would cost more than a quarter of the full-resolution FFT (a scene whose bright
 pixels are everywhere), or the working dtype is float64, the near field is convolved in float64 at full
-resolution instead. ``benchmarks/pipeline_cost.py`` measures the display error against the float64
+resolution instead; a channel with no light above ``L`` skips its bright part's transform. The same
+split serves a whole float32 convolution whose kernel has no smooth far field (the ``fovea`` depiction's
+needles reach its edge): without it the demo's night frame came out up to 25/255 of display white off
+the float64 result on 7 400 dark pixels. ``benchmarks/pipeline_cost.py`` measures the display error against the float64
 full-resolution convolution.
 """
 
@@ -74,7 +77,9 @@ def _block_max(plane: torch.Tensor, b: int) -> torch.Tensor:
 
 class NearField:
     """``near ⊛ sources`` for ``height × width`` images, the working dtype ``dtype``; the near kernel given
-    in float64 (its spectra prepared once: full and ring in ``dtype``, core in float64 at the tile size).
+    in float64 or in ``dtype`` (its spectra prepared once: full and ring in ``dtype``, core in float64 at
+    the tile size). The near field of :class:`~torchglare.pipeline.far_field.FarFieldConvolution`, and the
+    whole float32 convolution where the kernel has no smooth far field to split off.
     ``split``: the bright/dim split (default: unless ``dtype`` is float64, where one float64 FFT is exact enough).
 
     Shape:
@@ -86,27 +91,28 @@ class NearField:
         self.height, self.width, self.dtype = int(height), int(width), dtype
         self.full64 = None
         if not (dtype != torch.float64 if split is None else split):
-            self.full64 = KernelSpectrum(near, self.height, self.width)
+            self.full64 = KernelSpectrum(near.to(torch.float64), self.height, self.width)
             return
         cy, cx = near.shape[-2] // 2, near.shape[-1] // 2
         r = self.core_radius = min(int(core_radius), cy, cx)
         self.full = KernelSpectrum(near.to(dtype), self.height, self.width)
-        core = near[..., cy - r : cy + r + 1, cx - r : cx + r + 1]
-        ring = near.clone()
-        ring[..., cy - r : cy + r + 1, cx - r : cx + r + 1] = 0
-        self.ring = wrapped_spectrum(ring[..., cy - self.full.ry : cy + self.full.ry + 1,
-                                          cx - self.full.rx : cx + self.full.rx + 1].to(dtype), self.full.padded)
+        core = near[..., cy - r : cy + r + 1, cx - r : cx + r + 1].to(torch.float64)
+        ring = near[..., cy - self.full.ry : cy + self.full.ry + 1, cx - self.full.rx : cx + self.full.rx + 1].to(dtype, copy=True)
+        ry, rx = self.full.ry, self.full.rx
+        ring[..., ry - r : ry + r + 1, rx - r : rx + r + 1] = 0
+        self.ring = wrapped_spectrum(ring, self.full.padded)
+        del ring
         self.tile = 2 * r
         self.tile_fft = next_fast_len(self.tile + 2 * r)
         self.core = torch.fft.rfft2(core, s=(self.tile_fft, self.tile_fft))
-        self._near64 = near  # for the float64 fallback, prepared when first needed
+        self._near = near  # for the float64 fallback (in its own dtype: a full kernel is not copied), prepared when needed
         self.work = Workspace()  # the padded planes of the parts, reused between calls
 
     @property
     def nbytes(self) -> int:
         if self.full64 is not None:
             return self.full64.nbytes
-        return (self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near64))
+        return (self.full.nbytes + sum(t.numel() * t.element_size() for t in (self.ring, self.core, self._near))
                 + self.work.nbytes)
 
     def __call__(self, sources: torch.Tensor, level: torch.Tensor | None = None, add=None) -> torch.Tensor:
@@ -126,7 +132,7 @@ class NearField:
                 if tiles.shape[0] <= limit:
                     return self._add_core(out, sources, level, tiles)
                 # bright pixels nearly everywhere: this call's float32 result is dropped, float64 from now on
-            self.full64 = KernelSpectrum(self._near64, self.height, self.width)
+            self.full64 = KernelSpectrum(self._near.to(torch.float64), self.height, self.width)
         out = self.full64(sources.to(torch.float64)).to(sources.dtype)
         if add is not None:
             flat = out.view(-1, *out.shape[-2:])
@@ -174,7 +180,9 @@ class NearField:
             torch.minimum(src[idx], lev[idx], out=dim)
             torch.sub(src[idx], dim, out=bright)
             peaks[idx] = _block_max(bright, b) > 0
-            spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx]).addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
+            spec = torch.fft.rfft2(dim_buf).mul_(kernel[idx])
+            if bool(peaks[idx].any()):  # no light above the level: its transform is zero, not taken
+                spec.addcmul_(torch.fft.rfft2(bright_buf), ring[idx])
             image = image_of_spectrum(spec, full.padded, h, w)
             del spec
             if add is None:

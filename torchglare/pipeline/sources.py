@@ -13,7 +13,7 @@ import torch
 
 from .convolve import KernelSpectrum, _check
 from .far_field import FarFieldConvolution, choose_split, tail_slope
-from .near_field import bright_level
+from .near_field import NearField, bright_level
 from .support import source_support
 
 STAMP_SAMPLES = 2**23  # points stamped kernel by kernel up to this many kernel samples, else convolved
@@ -41,7 +41,9 @@ def prepare_convolution(kernels: torch.Tensor, height: int, width: int, smooth_f
     """The convolution of ``height × width`` images with ``kernels``: multi-resolution
     (:class:`~torchglare.pipeline.far_field.FarFieldConvolution`) where the kernels are smooth beyond
     ``smooth_from`` pixels and the split is cheaper (:func:`~torchglare.pipeline.far_field.choose_split`),
-    else the full-resolution :class:`~torchglare.pipeline.convolve.KernelSpectrum`.
+    else at full resolution: in float32 without a gradient to the kernels by
+    :class:`~torchglare.pipeline.near_field.NearField` (the bright sources' round-off kept off dark
+    pixels), otherwise by :class:`~torchglare.pipeline.convolve.KernelSpectrum`.
 
     Shape:
         ``kernels``: ``(C, M, M)`` or ``(*B, C, M, M)``.
@@ -49,9 +51,11 @@ def prepare_convolution(kernels: torch.Tensor, height: int, width: int, smooth_f
     split = None
     if smooth_from is not None and not kernels.requires_grad:
         split = choose_split(kernels.shape[-1], height, width, smooth_from, tail_slope(kernels, smooth_from))
-    if split is None:
-        return KernelSpectrum(kernels, height, width)
-    return FarFieldConvolution(kernels, height, width, split)
+    if split is not None:
+        return FarFieldConvolution(kernels, height, width, split)
+    if kernels.dtype == torch.float32 and not kernels.requires_grad:
+        return NearField(kernels, height, width, kernels.dtype)
+    return KernelSpectrum(kernels, height, width)
 
 
 def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=None,
@@ -87,12 +91,14 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
     near = None
     if points is not None:
         sources, share, near = points.collapse(sources, torch.cat([_centre(t, points.reach) for t in owners], dim=-3))
-    # the points' concentrated light in float64: a float32 FFT's round-off, relative to their peaks, would
-    # reach the dark pixels (2-5/255 on RandomGlare's highlights, -0.4 cd/m² on the demo's road). A few
-    # points are stamped kernel by kernel, the rest of the light convolved as without points; many
-    # points go with the rest into one float64 convolution.
+    # the points' concentrated light: a plain float32 FFT's round-off, relative to their peaks, would reach
+    # the dark pixels (2-5/255 on RandomGlare's highlights, -0.4 cd/m² on the demo's road). A few points
+    # are stamped kernel by kernel in float64, the rest of the light convolved as without points; many
+    # points go with the rest into one convolution that keeps their round-off off the dark pixels (the
+    # near field's bright/dim split, float32 kernels without a gradient) or, else, into a float64 one.
     stamped = near is not None and points.stamp_size(shape[-1], shape[-3]) <= STAMP_SAMPLES
-    work = stimulus.dtype if near is None or stamped else torch.float64
+    split = stimulus.dtype == torch.float32 and not any(t.requires_grad for t in owners)
+    work = stimulus.dtype if near is None or stamped or split else torch.float64
 
     def prepare():
         k = psf.kernels if psf is not None else kernels
@@ -103,7 +109,7 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
             convolve = prepare()
         else:
             convolve = cache.get(owners, (h, w, work, stimulus.device, smooth), prepare)
-        if isinstance(convolve, FarFieldConvolution):  # its near field's bright level: from the scene's dark pixels
+        if isinstance(convolve, (FarFieldConvolution, NearField)):  # the bright level: from the scene's dark pixels
             return convolve(light, bright_level(stimulus).to(work))  # the level from a subsample: no full-frame copy
         return convolve(light)
 
@@ -115,7 +121,7 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
             if bool((sources != 0).any()):
                 spread = spread + convolved(sources)
         else:
-            spread = convolved(sources.to(work) + points.light_image(share, shape[-3]))
+            spread = convolved(sources.to(work) + points.light_image(share, shape[-3]).to(work))
         spread = points.add(spread, near).to(stimulus.dtype)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
