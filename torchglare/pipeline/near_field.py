@@ -18,7 +18,8 @@ pixels, :func:`bright_level`), and the near kernel ``K = K_core + K_ring`` (``K_
 
 Where the tiles would cost more than a quarter of the full-resolution FFT (a scene whose bright
 pixels are everywhere), or the working dtype is float64, the near field is convolved in float64 at full
-resolution instead; a channel with no light above ``L`` skips its bright part's transform. The same
+resolution instead; a channel with no light above ``L`` skips its bright part's transform, and a call
+with none at all is one plain FFT per plane. The same
 split serves a whole float32 convolution whose kernel has no smooth far field (the ``fovea`` depiction's
 needles reach its edge): without it the demo's night frame came out up to 25/255 of display white off
 the float64 result on 7 400 dark pixels. ``benchmarks/pipeline_cost.py`` measures the display error against the float64
@@ -127,6 +128,8 @@ class NearField:
                 tiles = self._tiles(parts[1])
                 if tiles.shape[0] <= limit:
                     return self.split(sources, level, tiles, parts, add)
+            elif add is None and not bool(torch.gt(sources, level).any()):
+                return self.full(sources)  # no light above the level: one plain FFT per plane is exact enough
             else:
                 out, tiles = self._by_plane(sources, level, add)
                 if tiles.shape[0] <= limit:
