@@ -87,3 +87,37 @@ def test_compact_sources_and_cores_of_large_ones():
         compact_components(y, 1.0, 0)
     with pytest.raises(ParameterError, match="threshold"):
         compact_components(y, 0.0, 16)
+
+
+def _compact_reference(y: torch.Tensor, threshold: float, max_size: int, step: float = 10.0) -> list[set]:
+    """compact_components' definition by flood fills of the whole image, level by level: a component
+    whose bounding box fits ``max_size`` is a source; a larger one is searched again above ``step ×``
+    the level, among its own pixels."""
+    found, todo = [], [(set(zip(*torch.nonzero(y >= threshold).T.tolist())), threshold)]
+    while todo:
+        pixels, level = todo.pop()
+        mask = torch.zeros_like(y, dtype=torch.bool)
+        for p in pixels:
+            mask[p] = bool(y[p] >= level)
+        for part in _flood(mask):
+            rows, cols = [p[0] for p in part], [p[1] for p in part]
+            if max(max(rows) - min(rows), max(cols) - min(cols)) + 1 <= max_size:
+                found.append(part)
+            else:
+                todo.append((part, level * step))
+    return found
+
+
+@pytest.mark.parametrize("max_size", [1, 3, 6])
+def test_compact_components_equal_level_by_level_flood_fills(max_size):
+    """Each large component is searched again within its bounding box only: the sources must be those of
+    flood fills over the whole image at every level (nested lamps, neighbouring ones, image borders)."""
+    g = torch.Generator().manual_seed(max_size)
+    y = torch.rand(2, 1, 21, 27, generator=g, dtype=torch.float64) ** 6 * 3e3
+    y[0, 0, 2:12, 3:20] += 20.0  # a large lit area whose cores sit at several levels
+    y[0, 0, 4:6, 5:7] += 2e3
+    labels = compact_components(y, 1.0, max_size)
+    for i in range(2):
+        got = sorted(map(sorted, _partition(labels[i])))
+        assert got == sorted(map(sorted, _compact_reference(y[i, 0], 1.0, max_size)))
+    assert len(set(labels[0][labels[0] >= 0].tolist()) & set(labels[1][labels[1] >= 0].tolist())) == 0
