@@ -117,7 +117,7 @@ class PointSources:
 
     def collapse(self, sources: torch.Tensor, kernels: torch.Tensor):
         """``(rest, share, near)``: the sources without the compact ones; each compact one's light on the
-        four pixels around its centroid, ``(4, n, C)`` float64 (:meth:`light_image` and :meth:`stamp` turn it
+        four pixels around its centroid, ``(4, n, C)`` float64 (:meth:`with_light` and :meth:`stamp` turn it
         into ``P`` and ``K ⊛ P``); and ``(b·K) ⊛ (S − P)`` as ``(index, values)`` pairs for :meth:`add`.
         The glare is ``K ⊛ rest + K ⊛ P + near``. Without compact sources: ``(sources, None, None)``.
 
@@ -136,13 +136,21 @@ class PointSources:
         near = [self._near(g, values.to(torch.float64), share, kernels) for g in torch.unique(self.group).tolist()]
         return rest, share, near
 
-    def light_image(self, share: torch.Tensor, channels: int) -> torch.Tensor:
-        """``P``: the compact sources' light on their centroids, ``(B, C, H, W)`` float64."""
-        b, h, w = self.shape
+    def with_light(self, rest: torch.Tensor, share: torch.Tensor) -> torch.Tensor:
+        """``rest + P``: the compact sources' light put back on their centroids' four pixels, in ``rest``'s
+        dtype; in place outside autograd graphs (``rest`` is :meth:`collapse`'s own), else a new tensor.
+
+        Shape:
+            ``rest``: ``(B, C, H, W)``; ``share``: ``(4, n, C)`` → ``(B, C, H, W)``.
+        """
         rows, cols, _ = self.splat
-        flat = ((self.image_index() * h + rows) * w + cols).reshape(-1)
-        out = share.new_zeros(b * h * w, channels).index_add_(0, flat, share.reshape(-1, channels))
-        return out.view(b, h, w, channels).permute(0, 3, 1, 2)
+        c = rest.shape[1]
+        image = self.image_index().reshape(-1, 1)
+        index = (image, torch.arange(c, device=rest.device), rows.reshape(-1, 1), cols.reshape(-1, 1))
+        values = share.reshape(-1, c).to(rest.dtype)
+        if torch.is_grad_enabled() and (rest.requires_grad or values.requires_grad):
+            return rest.index_put(index, values, accumulate=True)
+        return rest.index_put_(index, values, accumulate=True)
 
     def image_index(self) -> torch.Tensor:
         """``(4, n)``: the image of each of the four splat pixels of each source."""
@@ -175,14 +183,21 @@ class PointSources:
 
     @staticmethod
     def add(spread: torch.Tensor, near) -> torch.Tensor:
-        """``spread + near``, a new tensor (``spread``: ``(B, C, H, W)``)."""
+        """``spread + near`` (``spread``: ``(B, C, H, W)``): in place outside autograd graphs (``spread`` is
+        the caller's own), per image by one ``index_add_`` along its pixels; else a new tensor."""
         b, c = spread.shape[:2]
         image = torch.cat([i for (i, _), _ in near])
         pixel = torch.cat([p for (_, p), _ in near])
         values = torch.cat([v for _, v in near]).to(spread.dtype)
-        channels = torch.arange(c, device=spread.device)
-        flat = spread.reshape(b, c, -1).index_put((image[:, None], channels, pixel[:, None]), values, accumulate=True)
-        return flat.view(spread.shape)
+        if torch.is_grad_enabled() and (spread.requires_grad or values.requires_grad):
+            channels = torch.arange(c, device=spread.device)
+            flat = spread.reshape(b, c, -1).index_put((image[:, None], channels, pixel[:, None]), values, accumulate=True)
+            return flat.view(spread.shape)
+        flat = spread.view(b, c, -1)
+        for i in (range(b) if b > 1 else (0,)):
+            mine = slice(None) if b == 1 else image == i
+            flat[i].index_add_(1, pixel[mine], values[mine].T)
+        return spread
 
     def _near(self, group: int, values, share, kernels):
         """``(b·K) ⊛ (S − P)`` of the sources of one size group, each by a float64 FFT on its own tile:

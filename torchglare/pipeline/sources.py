@@ -121,7 +121,7 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
             if bool((sources != 0).any()):
                 spread = spread + convolved(sources)
         else:
-            spread = convolved(sources.to(work) + points.light_image(share, shape[-3]).to(work))
+            spread = convolved(points.with_light(sources.to(work), share))
         spread = points.add(spread, near).to(stimulus.dtype)
     if not far_round_off:
         spread = spread * source_support(weight, shape[-1])
