@@ -205,3 +205,23 @@ def test_a_batch_is_each_image_on_its_own():
     both = torch.cat([y1, y2])
     together = add_glare(both, kernel, (both >= 10).double(), points=PointSources(both, 10.0, 16))
     assert torch.allclose(together, torch.cat(alone), rtol=1e-12, atol=1e-12)
+
+
+def test_all_light_in_stamped_points_is_added_in_any_layout():
+    """Every source compact and stamped (nothing left to convolve): the near parts are added to the
+    stamps' channels-last result; the light per channel equals the plain convolution's (all of it stays
+    on the image), float32 equals float64."""
+    from torchglare.pipeline.sources import add_glare
+
+    g = torch.Generator().manual_seed(0)
+    k = torch.rand(3, 31, 31, generator=g, dtype=torch.float64)
+    k /= k.sum((-2, -1), keepdim=True)
+    x = torch.zeros(2, 3, 48, 56, dtype=torch.float64)
+    x[0, :, 20:23, 20:23] = 100.0
+    x[1, :, 24, 30] = 50.0
+    x[1, :, 18:20, 22:24] = 80.0
+    w = (x[:, :1] > 1).double()
+    got = add_glare(x, k, w, points=PointSources(x[:, :1], 1.0, 8))
+    assert torch.allclose(got.sum((-2, -1)), add_glare(x, k, w).sum((-2, -1)), rtol=1e-12)
+    got32 = add_glare(x.float(), k.float(), w.float(), points=PointSources(x[:, :1].float(), 1.0, 8))
+    assert torch.allclose(got32.double(), got, atol=1e-5 * float(got.max()))

@@ -183,8 +183,8 @@ class PointSources:
 
     @staticmethod
     def add(spread: torch.Tensor, near) -> torch.Tensor:
-        """``spread + near`` (``spread``: ``(B, C, H, W)``): in place outside autograd graphs (``spread`` is
-        the caller's own), per image by one ``index_add_`` along its pixels; else a new tensor."""
+        """``spread + near`` (``spread``: ``(B, C, H, W)``, the caller's own, contiguous or channels-last): in
+        place outside autograd graphs, per image by one ``index_add_`` along its pixels; else a new tensor."""
         b, c = spread.shape[:2]
         image = torch.cat([i for (i, _), _ in near])
         pixel = torch.cat([p for (_, p), _ in near])
