@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import torch
@@ -63,11 +64,11 @@ def check_ldr_input(image: torch.Tensor, *, mode: str, check_finite: bool = True
     if not check_finite or image.numel() == 0:
         return
     with torch.no_grad():
-        if not bool(torch.isfinite(image).all()):
+        lo, hi = (float(v) for v in torch.aminmax(image))  # one pass; NaN and ±inf show in its ends
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             bad = int((~torch.isfinite(image)).sum())
             raise ValueError(f"image holds {bad} NaN or inf values (pass check_finite=False to skip this check)")
         if mode == "ldr":
-            lo, hi = float(image.amin()), float(image.amax())
             if lo < -LDR_TOLERANCE or hi > 1.0 + LDR_TOLERANCE:
                 why = (" — is it in 0–255? divide it by 255" if hi > 10.0 else
                        " — is it linear HDR? pass mode='hdr'" if hi > 1.0 + LDR_TOLERANCE else "")

@@ -162,7 +162,9 @@ class PointSources:
 
     def stamp(self, share: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
         """``K ⊛ P`` by adding a kernel per splat pixel (float64, no FFT and no round-off beyond the adds;
-        cheaper than a convolution for a few points). ``kernels``: ``(C, M, M)`` or per image ``(B, C, M, M)``.
+        cheaper than a convolution for a few points): each kernel, scaled by its pixel's light, added to
+        the window it covers as one slice (the part off the image dropped). ``kernels``: ``(C, M, M)`` or
+        per image ``(B, C, M, M)``.
 
         Shape:
             ``(B, C, H, W)`` float64.
@@ -170,16 +172,17 @@ class PointSources:
         b, h, w = self.shape
         c, m = kernels.shape[-3], kernels.shape[-1]
         rows, cols, _ = self.splat
-        img = self.image_index().reshape(-1)
-        off = torch.arange(m, device=share.device) - m // 2
-        ty, tx = rows.reshape(-1, 1) + off, cols.reshape(-1, 1) + off  # (4n, M): the rows and columns reached
-        inside = ((ty >= 0) & (ty < h))[:, :, None] & ((tx >= 0) & (tx < w))[:, None, :]
+        r = m // 2
         k = kernels.to(torch.float64)
-        k = k[img] if k.ndim == 4 else k.expand(img.numel(), c, m, m)
-        parts = (share.reshape(-1, c)[:, :, None, None] * k).permute(0, 2, 3, 1)  # (4n, M, M, C)
-        flat = (img[:, None, None] * h + ty[:, :, None]) * w + tx[:, None, :]
-        out = share.new_zeros(b * h * w, c).index_add_(0, flat[inside], parts[inside])
-        return out.view(b, h, w, c).permute(0, 3, 1, 2)
+        light = share.reshape(-1, c).to(torch.float64)
+        out = light.new_zeros(b, c, h, w)
+        for i, y, x, v in zip(self.image_index().reshape(-1).tolist(), rows.reshape(-1).tolist(),
+                              cols.reshape(-1).tolist(), light.unbind(0)):
+            ys, ye, xs, xe = max(y - r, 0), min(y + r + 1, h), max(x - r, 0), min(x + r + 1, w)
+            kernel = k[i] if k.ndim == 4 else k
+            window = kernel[:, ys - (y - r) : ye - (y - r), xs - (x - r) : xe - (x - r)]
+            out[i, :, ys:ye, xs:xe] += v[:, None, None] * window
+        return out
 
     @staticmethod
     def add(spread: torch.Tensor, near) -> torch.Tensor:
