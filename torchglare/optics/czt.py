@@ -12,6 +12,7 @@ from typing import Literal
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..errors import ParameterError
 from .phase import cis as _cis, complex_dtype as _complex_dtype, real_dtype as _real_dtype, turns, wrap as _wrap
 
@@ -204,7 +205,7 @@ def zoom_dft2(
     if x.shape[-2] == n and (algorithm == "matmul" or (algorithm == "auto" and zoom_dft_algorithm(n, m) == "matmul")):
         # one matrix E[q, p] = exp(-2πj ν_q p) serves both axes: X = E · x · Eᵀ
         cdt = _complex_dtype(x)
-        key = (n, m, cdt, x.device, torch.broadcast_shapes(_as_param(step, x.device).shape, _as_param(start, x.device).shape))
+        key = (n, m, cdt, x.device, broadcast_shapes(_as_param(step, x.device).shape, _as_param(start, x.device).shape))
         e = None if cache is None else cache.get(key)
         if e is None:
             e = zoom_dft_matrix(n, m, step, start, cdt, x.device)

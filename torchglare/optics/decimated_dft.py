@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..broadcast import broadcast_shapes
 from .phase import turns
 
 __all__ = ["DecimationPlan", "decimation_plan", "decimated_rows", "decimated_product_rows"]
@@ -177,7 +178,7 @@ def decimated_product_rows(x: torch.Tensor, re: torch.Tensor, im: torch.Tensor, 
         ``x``, ``re``, ``im``: broadcasting to ``(*L, N, N)``; output ``(*L', 2, 2T, N)``, the planes
         (real, imaginary) at dim −3 and ``L'`` the batch ``L`` broadcast with the plan's frequencies.
     """
-    shape = torch.broadcast_shapes(x.shape, re.shape)
+    shape = broadcast_shapes(x.shape, re.shape)
     re, im = re.expand(shape), im.expand(shape)  # a constant factor (Fresnel's, when the lens cancels it) too
     lead, n, c = shape[:-2], shape[-2], shape[-1]
     d = plan.block

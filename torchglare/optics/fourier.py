@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..errors import ParameterError
 from .centred_dft import centred_zoom_dft2
 from .czt import zoom_dft2, zoom_dft_algorithm
@@ -83,7 +84,7 @@ def fourier_window(
         padded[..., lo : lo + n, lo : lo + n] = g
         g = padded
     spectrum = torch.fft.fftshift(torch.fft.fft2(torch.fft.ifftshift(g, dim=(-2, -1))), dim=(-2, -1))
-    lead = torch.broadcast_shapes(scale.shape, spectrum.shape[:-2])
+    lead = broadcast_shapes(scale.shape, spectrum.shape[:-2])
     spectrum = spectrum.expand(*lead, size, size)
     src_spacing = scale / (size * grid.spacing)
     if src_spacing.numel() > 1:

@@ -11,6 +11,7 @@ import math
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from .fourier import fourier_method
 from .grid import Grid
 from .phase import real_dtype
@@ -30,7 +31,7 @@ def _obliquity(s: torch.Tensor, lam: torch.Tensor, distance: float, grid: Grid, 
     z = float(distance)
     rn = torch.sqrt(s + z * z)
     amp = (z * grid.spacing**2 / (2.0 * math.pi)) / (rn * rn)
-    shape = torch.broadcast_shapes(lam.shape, s.shape)
+    shape = broadcast_shapes(lam.shape, s.shape)
     rdt = real_dtype(dtype)
     return torch.complex((amp / rn).to(rdt).expand(shape), (-(2.0 * math.pi / lam) * amp).to(rdt))
 

@@ -11,6 +11,7 @@ import math
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from .czt import next_fast_len
 from .grid import Grid, radial_map
 from .lens import as_radial_path
@@ -58,7 +59,7 @@ def rs_kernel_spectrum(
     def kernel(s: torch.Tensor) -> torch.Tensor:
         r = torch.sqrt(s + z * z)
         amp = c / (r * r)
-        shape = torch.broadcast_shapes(lam.shape, s.shape)
+        shape = broadcast_shapes(lam.shape, s.shape)
         return torch.complex((amp / r).to(rdt).expand(shape), (-k * amp).to(rdt)) * cis(path_turns(s / (r + z), lam), dtype)
 
     t = torch.arange(-(n - 1 - grid.centre) - window.centre, m - window.centre + grid.centre, device=device)

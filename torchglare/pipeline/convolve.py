@@ -6,6 +6,7 @@ import itertools
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
@@ -93,7 +94,7 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, ad
         each ``spectrum``: ``(*, P_y, P_x // 2 + 1)`` complex → ``(*, H, W)`` real.
     """
     terms = [(sp, k) for sp, k in terms]
-    lead = torch.broadcast_shapes(*(t.shape[:-2] for pair in terms for t in pair if t is not None))
+    lead = broadcast_shapes(*(t.shape[:-2] for pair in terms for t in pair if t is not None))
     grad = torch.is_grad_enabled() and any(t is not None and t.requires_grad for pair in terms for t in pair)
     full = [(torch.broadcast_to(sp, (*lead, *sp.shape[-2:])), None if k is None else torch.broadcast_to(k, (*lead, *k.shape[-2:])))
             for sp, k in terms]
@@ -160,7 +161,7 @@ class KernelSpectrum:
         # outside a graph, one plane at a time from the padded input to its place in the result: the
         # per-plane temporaries come from the heap (no page faults, no copies), one padded plane reused
         h, w = self.height, self.width
-        lead = torch.broadcast_shapes(image.shape[:-2], self.spectrum.shape[:-2])
+        lead = broadcast_shapes(image.shape[:-2], self.spectrum.shape[:-2])
         kernel = torch.broadcast_to(self.spectrum, (*lead, *self.spectrum.shape[-2:]))
         src = torch.broadcast_to(image, (*lead, h, w))
         out = torch.empty(*lead, h, w, dtype=image.dtype, device=image.device)

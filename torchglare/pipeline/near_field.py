@@ -32,6 +32,7 @@ import itertools
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..optics.czt import next_fast_len
 from .convolve import KernelSpectrum, image_of_spectrum, inverse_on_image, padded_buffer, wrapped_spectrum
 from .workspace import Workspace
@@ -166,7 +167,7 @@ class NearField:
         """
         h, w = self.height, self.width
         full = self.full
-        lead = torch.broadcast_shapes(sources.shape[:-2], full.spectrum.shape[:-2])
+        lead = broadcast_shapes(sources.shape[:-2], full.spectrum.shape[:-2])
         kernel, ring = (torch.broadcast_to(t, (*lead, *t.shape[-2:])) for t in (full.spectrum, self.ring))
         src = torch.broadcast_to(sources, (*lead, h, w))
         lev = torch.broadcast_to(level, (*lead, 1, 1))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..errors import ParameterError
 from ._checks import as_like, check_luminance, check_scalar_or_tensor
 from .brightness import BRIGHTNESS_FITS, brightness_unchecked
@@ -47,7 +48,7 @@ def combined_brightness_unchecked(
         rod = torch.addcmul(as_like(rod_offset, scotopic), scotopic, as_like(k_rod, scotopic))
     rod = torch.minimum(rod, rod_saturation) if isinstance(rod_saturation, torch.Tensor) else rod.clamp_max(rod_saturation)
     rods = brightness_unchecked(rod, BRIGHTNESS_FITS["rod"])
-    if torch.broadcast_shapes(cones.shape, rods.shape) == cones.shape:
+    if broadcast_shapes(cones.shape, rods.shape) == cones.shape:
         return cones.add_(rods)  # cones is this function's own new tensor, saved by nobody
     return cones + rods
 

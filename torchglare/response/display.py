@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from ..broadcast import broadcast_shapes
 from ..errors import ParameterError
 from ._checks import as_like, check_luminance, check_scalar_or_tensor
 from .combine import Scalar, combined_brightness_unchecked
@@ -33,7 +34,7 @@ def display_unchecked(
     b_black = combined_brightness_unchecked(black, black, k_cone, k_rod, rod_saturation)
     b_white = combined_brightness_unchecked(white, white, k_cone, k_rod, rod_saturation)
     span = b_white - b_black
-    if torch.broadcast_shapes(level.shape, span.shape) == level.shape:
+    if broadcast_shapes(level.shape, span.shape) == level.shape:
         return level.sub_(b_black).mul_(1.0 / span), span  # level is new here and saved by nobody
     return (level - b_black) * (1.0 / span), span
 
