@@ -19,6 +19,8 @@ from .grid import Grid
 
 __all__ = ["edge_coverage", "circular_aperture", "draw_disks"]
 
+_ROWS = 256  # rows per block of circular_aperture's distances
+
 
 def edge_coverage(t: torch.Tensor, nx: torch.Tensor, ny: torch.Tensor, spacing: float) -> torch.Tensor:
     """Fraction of a ``spacing``-wide square pixel on the inner side of a straight edge.
@@ -87,23 +89,32 @@ def circular_aperture(
             f"(width {grid.width:g} m, samples from {lo:g} to {hi:g} m); use a grid wider than "
             f"{2 * (radius + max(abs(cx), abs(cy))):g} m"
         )
+    n, lim = grid.size, 0.75 * grid.spacing
     x = grid.coords(torch.float64, device)
-    ox = (x - cx)[None, :].expand(grid.size, grid.size)
-    oy = (x - cy)[:, None].expand(grid.size, grid.size)
-    d = torch.sqrt(ox * ox + oy * oy)
-    cov = (d <= radius).to(torch.float64)
-    # only pixels the edge passes through (|t| < Δ/√2) need the coverage formula
-    band = (d - radius).abs() < 0.75 * grid.spacing
+    ex, ey = x - cx, (x - cy)[:, None]
     r = torch.tensor(float(radius), dtype=torch.float64, device=device)
-    edge = _disk_coverage(ox[band], oy[band], r, grid.spacing)
+    cov = torch.empty(n, n, dtype=torch.float64, device=device)
+    flat, edges, interior = [], [], 0.0
+    # in blocks of rows (temporaries of a few MB, not full-size float64 planes faulted in afresh); only the
+    # pixels the edge passes through (|t| < Δ/√2) need the coverage formula
+    for r0 in range(0, n, _ROWS):
+        oy = ey[r0 : r0 + _ROWS]
+        d = torch.sqrt(ex * ex + oy * oy)
+        block = cov[r0 : r0 + _ROWS]
+        block.copy_(d <= radius)
+        band = (d - radius).abs() < lim
+        where = band.nonzero()
+        edges.append(_disk_coverage(ex[where[:, 1]], oy[where[:, 0], 0], r, grid.spacing))
+        flat.append((where[:, 0] + r0) * n + where[:, 1])
+        interior += float(block.sum() - block[band].sum())
+    edge, flat = torch.cat(edges), torch.cat(flat)
     # the straight-edge formula misses the edge's curvature by ~(Δ/r)²; rescale the edge pixels
     # (never the interior) so that the total is exactly π·r²/Δ²
-    interior = float(cov.sum() - cov[band].sum())
     target = math.pi * radius**2 / grid.spacing**2 - interior
     total = float(edge.sum())
     if total > 0 and target > 0:
         edge = edge * (target / total)
-    cov[band] = edge.clamp(0.0, 1.0)
+    cov.view(-1)[flat] = edge.clamp(0.0, 1.0)
     return cov.to(dtype)
 
 
