@@ -78,9 +78,13 @@ def compact_components(luminance: torch.Tensor, threshold: float, max_size: int,
         while work:
             rows, cols, inside, level = work.pop()
             first, large = _compact_in(y[i, rows, cols], out[i, rows, cols], inside, level, max_size, first)
-            shift = lambda inner, outer: slice(outer.start + inner.start, outer.start + inner.stop)  # noqa: E731
-            work += [(shift(r, rows), shift(c, cols), pixels, level * step) for r, c, pixels in large]
+            work += [(_within(r, rows), _within(c, cols), pixels, level * step) for r, c, pixels in large]
     return torch.from_numpy(out).to(luminance.device)
+
+
+def _within(inner: slice, outer: slice) -> slice:
+    """``inner`` (a slice of a crop) as a slice of the frame the crop ``outer`` was taken from."""
+    return slice(outer.start + inner.start, outer.start + inner.stop)
 
 
 def _compact_in(y: np.ndarray, out: np.ndarray, inside, level: float, max_size: int, first: int) -> tuple[int, list]:
