@@ -290,3 +290,25 @@ class TestMask:
             particle_mask(g, [1, 2, 3])
         with pytest.raises(ValueError, match="dtype"):
             particle_mask(g, Particles(), dtype=torch.int32)
+
+
+@pytest.mark.parametrize("tau, phase", [(1.0, math.pi), (0.5, 1.0), (0.0, 2.0)])
+def test_layered_mask_is_the_product_of_every_particles_factor(tau, phase):
+    """The layers multiply only the pixels their disks cover: against the plain product over the particles
+    of 1 − (1 − t)·c_k, each c_k drawn on the whole plane by draw_disks, for overlapping particles."""
+    from torchglare.optics import draw_disks
+
+    g = Grid(96, 0.096e-3)  # 1 µm pixels
+    gen = torch.Generator().manual_seed(7)
+    centres = (torch.rand(60, 2, generator=gen, dtype=torch.float64) - 0.5) * 60e-6
+    radii = 2e-6 + 4e-6 * torch.rand(60, generator=gen, dtype=torch.float64)
+    ps = ParticleSet(centres, radii)
+    assert len(_layers(g, ps)) > 3  # the particles overlap: several layers
+    t = tau * complex(math.cos(phase), math.sin(phase))
+    want = torch.ones(96, 96, dtype=torch.complex128)
+    for c, r in zip(centres, radii):
+        cov = 1 - draw_disks(g, c[None], r[None], 0.0, dtype=torch.float64)  # its coverage of each pixel
+        want *= 1 - (1 - t) * cov
+    w = 1 - t if abs(t.imag) > 1e-12 else 1 - t.real
+    got = _layered_mask(g, ps, w)
+    assert torch.allclose(got.to(torch.complex128), want, rtol=0, atol=1e-12)

@@ -58,7 +58,7 @@ import torch
 
 from ..errors import ParameterError, ShapeError
 from ..validation import integer, is_real
-from ..optics.aperture import add_disk_logs, draw_disks
+from ..optics.aperture import add_disk_logs, disk_logs, draw_disks
 from ..optics.grid import Grid
 from .pupil import MAX_PUPIL_RADIUS, check_pupil_radius
 
@@ -404,18 +404,18 @@ def _layered_mask(grid: Grid, particles: ParticleSet, w: complex | float) -> tor
     dtype = torch.complex128 if isinstance(w, complex) else torch.float64
     n = grid.size
     mask = torch.ones(n, n, dtype=dtype, device=device)
-    m = torch.empty(n * n, dtype=torch.float64, device=device)  # one buffer for every layer's opaque mask
+    flat = mask.view(-1)
     for layer in _layers(grid, particles):
-        # a layer's groups share no pixel, so their opaque masks multiply into one: one exp per layer
-        m.zero_()
+        # only the pixels a disk covers change (its factor elsewhere is exactly 1), and within a layer no
+        # two disks cover the same pixel: each layer multiplies its covered pixels, not the whole plane
         for chunk in _chunks(grid, layer):
-            add_disk_logs(m, grid, chunk.centres, chunk.radii, 0.0)
-        m.exp_().sub_(1.0)  # m − 1; the layer's factor 1 − w·(1 − m) = 1 + w·(m − 1)
-        mm = m.view(n, n)
-        if isinstance(w, complex):
-            mask.mul_(torch.complex(mm * w.real + 1.0, mm * w.imag))
-        else:
-            mask.mul_(mm.mul_(w).add_(1.0))
+            index, logs = disk_logs(grid, chunk.centres, chunk.radii, 0.0)
+            covered = logs != 0
+            index, m = index[covered], logs[covered].exp().sub_(1.0)  # m − 1 of the opaque mask m
+            if isinstance(w, complex):
+                flat[index] *= torch.complex(m * w.real + 1.0, m * w.imag)
+            else:
+                flat[index] *= m.mul_(w).add_(1.0)
     return mask
 
 

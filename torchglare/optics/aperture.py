@@ -17,7 +17,7 @@ import torch
 from ..errors import ParameterError, ShapeError
 from .grid import Grid
 
-__all__ = ["edge_coverage", "circular_aperture", "draw_disks"]
+__all__ = ["edge_coverage", "circular_aperture", "draw_disks", "add_disk_logs", "disk_logs"]
 
 _ROWS = 256  # rows per block of circular_aperture's distances
 
@@ -157,6 +157,18 @@ def add_disk_logs(log_mask: torch.Tensor, grid: Grid, centres: torch.Tensor, rad
     Shape:
         ``log_mask``: ``(grid.size², )``; ``centres`` ``(K, 2)``, ``radii`` ``(K,)``.
     """
+    index, logs = disk_logs(grid, centres, radii, transmission)
+    return log_mask.index_add_(0, index, logs)
+
+
+def disk_logs(grid: Grid, centres: torch.Tensor, radii, transmission=0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(index, log)``: the flat pixel indices the disks' stencils put on the grid and, for each,
+    ``log(1 − (1 − transmission[k])·coverage)`` of its disk (0 where the stencil's pixel is not covered);
+    :func:`add_disk_logs` sums them into a plane. A pixel appears once per disk whose stencil holds it.
+
+    Shape:
+        ``centres`` ``(K, 2)``, ``radii`` ``(K,)`` → two ``(P,)`` tensors (int64, float64).
+    """
     if centres.ndim != 2 or centres.shape[-1] != 2:
         raise ShapeError(f"centres must have shape (K, 2), got {tuple(centres.shape)}")
     k = centres.shape[0]
@@ -167,7 +179,7 @@ def add_disk_logs(log_mask: torch.Tensor, grid: Grid, centres: torch.Tensor, rad
     tau = torch.as_tensor(transmission, dtype=torch.float64, device=device).expand(k) if k else radii
     n = grid.size
     if k == 0:
-        return log_mask
+        return torch.zeros(0, dtype=torch.int64, device=device), torch.zeros(0, dtype=torch.float64, device=device)
     if not torch.all(radii > 0):
         raise ParameterError("radii must be positive")
     if not torch.all((tau >= 0) & (tau <= 1)):
@@ -196,8 +208,7 @@ def add_disk_logs(log_mask: torch.Tensor, grid: Grid, centres: torch.Tensor, rad
     factor = 1 - (1 - tau[:, None, None]) * cov
     keep = inside.expand_as(cov)
     # product of overlapping factors as a sum of logs; an opaque, fully covered pixel gives exp(-690) = 0
-    log_mask.index_add_(0, flat[keep], torch.log(factor[keep].clamp_min(1e-300)))
-    return log_mask
+    return flat[keep], torch.log(factor[keep].clamp_min(1e-300))
 
 
 def _check_radius(radius, name: str) -> None:
