@@ -177,3 +177,18 @@ def test_sub_samples_below_the_band_limited_rule_take_the_exact_path(case):
     ref = spectral_psf(eye, grid, anchor_waves=None, **coarse)
     assert got.info["propagations"] == 41 and got.info["anchor_waves"] == 0.0
     torch.testing.assert_close(got.kernels, ref.kernels)
+
+
+def test_tap_rows_read_the_table_as_four_weighted_row_gathers():
+    """The sparse tap matrix (one pass over the table's rows) equals four gathers and weighted sums, the
+    taps that repeat the table's first and last rows (clipped edges) included."""
+    torch.manual_seed(3)
+    table = torch.rand(57, 40, dtype=torch.float64)
+    sigma = np.array([0.7, 1.0, 1.04])  # 0.7 reaches past both ends: clipped, repeated taps
+    taps, weights, block = anchors._edge_indices(sigma, 9, 7, 8, "cpu")
+    sub = table[block, :]
+    assert (taps == 0).sum() > 4 and (taps == sub.shape[0] - 1).sum() > 4
+    for k in range(len(sigma)):
+        ref = sum(weights[k, d][:, None] * sub[taps[k, d]] for d in range(4))
+        got = anchors._tap_rows(taps[k], weights[k], sub.shape[0]) @ sub
+        assert torch.allclose(got, ref, rtol=0, atol=1e-14)

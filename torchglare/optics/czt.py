@@ -16,7 +16,7 @@ from ..broadcast import broadcast_shapes
 from ..errors import ParameterError
 from .phase import cis as _cis, complex_dtype as _complex_dtype, real_dtype as _real_dtype, turns, wrap as _wrap
 
-__all__ = ["czt", "zoom_dft", "zoom_dft2", "zoom_dft_algorithm", "next_fast_len"]
+__all__ = ["czt", "zoom_dft", "zoom_dft2", "zoom_dft_algorithm", "next_fast_len", "bluestein_chirps", "bluestein"]
 
 Algorithm = Literal["auto", "bluestein", "matmul"]
 
@@ -155,16 +155,33 @@ def zoom_dft(
         return out.movedim(-1, dim)
     if algorithm != "bluestein":
         raise ParameterError(f"algorithm must be 'auto', 'bluestein' or 'matmul', got {algorithm!r}")
-    step_t, start_t = step_b[..., None], start_b[..., None]
-    # q·p = (q² + p² - (q - p)²) / 2
-    half_step = step_t / 2
-    y = xt * _cis(_wrap(turns(-start_t, p) + turns(-half_step, p * p)), cdt)
-    length = next_fast_len(n + m - 1)
-    t = torch.arange(-(n - 1 - n // 2), m + n // 2, device=dev)  # q - p, ordered for the convolution
-    kernel = _cis(turns(half_step, t * t), cdt)
-    conv = torch.fft.ifft(torch.fft.fft(y, length) * torch.fft.fft(kernel, length), length)
-    out = conv[..., n - 1 : n - 1 + m] * _cis(turns(-half_step, q * q), cdt)
+    out = bluestein(xt, bluestein_chirps(n, m, step_b[..., None], start_b[..., None], cdt, dev))
     return out.movedim(-1, dim)
+
+
+def bluestein_chirps(n: int, m: int, step: torch.Tensor, start: torch.Tensor, dtype: torch.dtype, device=None):
+    """What the Bluestein zoom DFT of :func:`zoom_dft` needs besides its input, for a caller that transforms
+    many blocks of rows with the same frequencies: ``(pre-chirp (..., N), kernel spectrum (..., L),
+    post-chirp (..., m), L)``, ``step``/``start`` float64 with a trailing axis of 1 that broadcasts against
+    the rows. Uses ``q·p = (q² + p² − (q − p)²) / 2``; phases in float64 turns, reduced exactly."""
+    p = torch.arange(n, device=device) - n // 2
+    q = torch.arange(m, device=device)
+    half_step = step / 2
+    pre = _cis(_wrap(turns(-start, p) + turns(-half_step, p * p)), dtype)
+    length = next_fast_len(n + m - 1)
+    t = torch.arange(-(n - 1 - n // 2), m + n // 2, device=device)  # q - p, ordered for the convolution
+    spectrum = torch.fft.fft(_cis(turns(half_step, t * t), dtype), length)
+    return pre, spectrum, _cis(turns(-half_step, q * q), dtype), length
+
+
+def bluestein(x: torch.Tensor, chirps) -> torch.Tensor:
+    """The zoom DFT of the rows of ``x`` (last axis, ``N``) by Bluestein's convolution, with ``chirps`` from
+    :func:`bluestein_chirps`; output ``(..., m)``."""
+    pre, spectrum, post, length = chirps
+    n, m = x.shape[-1], post.shape[-1]
+    conv = torch.fft.fft(x * pre, length).mul_(spectrum)
+    conv = torch.fft.ifft(conv, length)
+    return conv[..., n - 1 : n - 1 + m] * post
 
 
 def zoom_dft_matrix(n: int, m: int, step, start, dtype: torch.dtype, device=None) -> torch.Tensor:

@@ -166,6 +166,18 @@ class Grid:
             out[..., a:b, :c] = rows_up[..., 1 : c + 1].flip(-1)
         return out
 
+    def radial_rows(self, fn, first: int, stop: int, device=None) -> torch.Tensor:
+        """``fn(x² + y²)`` on the whole rows at the row offsets ``first … stop − 1`` from the axis (which the
+        rows at minus those offsets share): ``fn`` evaluated on their right halves in float64, mirrored.
+
+        Shape:
+            ``(..., stop − first, size)``, the leading shape ``fn``'s.
+        """
+        n, c = self.size, self.centre
+        u = torch.arange(max(c + 1, stop), device=device, dtype=torch.float64) * self.spacing
+        half = fn(u[None, : c + 1] ** 2 + u[first:stop, None] ** 2)  # column offsets 0 … c
+        return torch.cat([half[..., 1 : c + 1].flip(-1), half[..., : n - c]], dim=-1)
+
     def contains(self, other: Grid, rtol: float = 1e-9) -> bool:
         """Whether ``other``'s samples all lie on this grid's lattice and inside it."""
         if not math.isclose(other.spacing, self.spacing, rel_tol=rtol):

@@ -44,8 +44,36 @@ def pupil_factor_method(name: str, own_path, doc: str, amplitude=None):
     ``amplitude``, the only case where it pays, else ``False``); where the paths cancel the phase is 1
     and, without ``amplitude``, the factor is the constant ``Δx²`` of shape ``wavelength_medium.shape``
     (Fraunhofer); ``work`` a dict of buffers reused from call to call (see
-    :func:`~torchglare.optics.grid.radial_map`).
+    :func:`~torchglare.optics.grid.radial_map`). ``f.radial(...)`` (the same arguments but ``work``) gives
+    the factor as a function of ``s`` instead of its map, ``(fn, None)``, or ``(None, Δx²)`` for the constant.
     """
+
+    def radial(
+        grid: Grid,
+        wavelength_medium: torch.Tensor,
+        distance: float,
+        extra_path,
+        dtype: torch.dtype,
+        device=None,
+        *,
+        cancels: bool | None = None,
+    ):
+        """``(fn, constant)``: the factor as a function of ``s`` (float64 ``(a, b)`` → complex ``(..., a, b)``),
+        or, where it is the constant ``Δx²`` (cancelling paths, no amplitude), ``(None, that constant)``."""
+        path = radial_path(own_path, distance, extra_path)
+        lam = wavelength_medium.to(device=device, dtype=torch.float64)
+        if cancels is None:  # found only where it makes the factor a constant (it reads a value on the host)
+            cancels = amplitude is None and paths_cancel(own_path, grid, distance, extra_path)
+        if cancels and amplitude is None:
+            return None, torch.full(lam.shape, grid.spacing**2, dtype=dtype, device=device)
+
+        def at(s: torch.Tensor) -> torch.Tensor:
+            if cancels:
+                return amplitude(s, lam, distance, grid, dtype)
+            phase = cis(path_turns(path(s), lam), dtype)
+            return phase * grid.spacing**2 if amplitude is None else amplitude(s, lam, distance, grid, dtype) * phase
+
+        return at, None
 
     def factor(
         grid: Grid,
@@ -58,22 +86,13 @@ def pupil_factor_method(name: str, own_path, doc: str, amplitude=None):
         cancels: bool | None = None,
         work: dict | None = None,
     ) -> torch.Tensor:
-        path = radial_path(own_path, distance, extra_path)
-        lam = wavelength_medium.to(device=device, dtype=torch.float64)
-        if cancels is None:  # found only where it makes the factor a constant (it reads a value on the host)
-            cancels = amplitude is None and paths_cancel(own_path, grid, distance, extra_path)
-        if cancels and amplitude is None:
-            return torch.full(lam.shape, grid.spacing**2, dtype=dtype, device=device)
-
-        def at(s: torch.Tensor) -> torch.Tensor:
-            if cancels:
-                return amplitude(s, lam, distance, grid, dtype)
-            phase = cis(path_turns(path(s), lam), dtype)
-            return phase * grid.spacing**2 if amplitude is None else amplitude(s, lam, distance, grid, dtype) * phase
-
-        return pupil_factor_map(grid, at, lam, device, work)
+        at, constant = radial(grid, wavelength_medium, distance, extra_path, dtype, device, cancels=cancels)
+        if at is None:
+            return constant
+        return pupil_factor_map(grid, at, wavelength_medium.to(device=device, dtype=torch.float64), device, work)
 
     factor.__name__ = factor.__qualname__ = name
     factor.__module__ = own_path.__module__
     factor.__doc__ = doc
+    factor.radial = radial
     return factor

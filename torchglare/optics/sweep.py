@@ -16,6 +16,7 @@ import torch
 
 from ..errors import ParameterError
 from .factor_cache import resolve_factor_cache
+from .factor_product import factor_product_intensity
 from .fourier import fourier_window
 from .fresnel import fresnel_cancels, fresnel_pupil_factor
 from .grid import Grid, _buffer
@@ -83,12 +84,21 @@ class PSFSweep:
         if block is not None:
             aperture, grid = aperture[..., block[0], block[0]], block[1]
         self.cdt = complex_dtype(aperture)
-        self.field = aperture.to(self.cdt)  # cast once, not per chunk
+        self.mask, self._field = aperture, None
         self.grid = grid
         self.lam = lam.to(device)  # one host-to-device copy for all wavelengths
         self.work: dict = {}  # buffers reused from chunk to chunk (quadrant, factor, product)
-        self.build = ochoa_pupil_factor if method == "ochoa" else functools.partial(
-            fresnel_pupil_factor, cancels=fresnel_cancels(grid, self.f, self.extra))
+        factor = ochoa_pupil_factor if method == "ochoa" else fresnel_pupil_factor
+        cancels = None if method == "ochoa" else fresnel_cancels(grid, self.f, self.extra)
+        self.build = functools.partial(factor, cancels=cancels)
+        self.radial = functools.partial(factor.radial, cancels=cancels)
+
+    @property
+    def field(self) -> torch.Tensor:
+        """The (cropped) aperture in the complex dtype, cast on first use: only the factor-map paths need it."""
+        if self._field is None:
+            self._field = self.mask.to(self.cdt)
+        return self._field
 
     def __call__(self, start: int, stop: int, binned: bool = True) -> torch.Tensor:
         """The PSF of wavelengths ``start:stop``; ``binned=False`` gives the sub-samples themselves
@@ -102,9 +112,16 @@ class PSFSweep:
             lam = torch.as_tensor(self.wavelengths[start:stop], dtype=torch.float64, device=self.aperture.device)
             return psf(self.aperture, self.grid, self.out, wavelength=lam, **self.kwargs)
         lam_m = _medium(self.lam[start:stop], self.n, 0)  # (K, 1, 1)
-        dev = self.field.device
+        dev = self.mask.device
         k, n = stop - start, self.grid.size
-        if self.cache is not None:
+        fn = None
+        if self.cache is None and not (self.mask.requires_grad and torch.is_grad_enabled()):
+            fn, _ = self.radial(self.grid, lam_m, self.f, self.extra, self.cdt, dev)
+        if fn is not None:
+            # the factor a block of rows at a time, multiplied and transformed at once (no plane of it)
+            irradiance = factor_product_intensity(self.mask, self.grid, fn, self.fine, (lam_m * self.f)[..., 0, 0],
+                                                  offset=self.offset, dtype=self.cdt)
+        elif self.cache is not None:
             key = factor_key(self.method, self.grid, self.wavelengths[start:stop].tolist(), True, self.n, self.f, self.f,
                              self.lens, self.cdt, dev)
             factor, _ = cached_factor(self.cache, key, self.grid, self.fine, self.offset, self.transform, lam_m, self.f,
@@ -119,10 +136,12 @@ class PSFSweep:
                 g = torch.mul(self.field, g.reshape(-1, 1, 1), out=_buffer(self.work, "product", (k, n, n), self.cdt, dev))
             else:
                 g.mul_(self.field)
-        # |U|² only: the output-plane phase e^{jkρ²/(2z)} of fourier_propagate has modulus 1 and is not formed
-        u = fourier_window(g, self.grid, self.fine, (lam_m * self.f)[..., 0, 0], transform="czt", offset=self.offset,
-                           algorithm="auto", fft_size=None, host_scale=self.wavelengths[start:stop] / self.n * self.f)
-        irradiance = u.real.square().add_(u.imag.square())
+        if fn is None:
+            # |U|² only: the output-plane phase e^{jkρ²/(2z)} of fourier_propagate has modulus 1 and is not formed
+            u = fourier_window(g, self.grid, self.fine, (lam_m * self.f)[..., 0, 0], transform="czt",
+                               offset=self.offset, algorithm="auto", fft_size=None,
+                               host_scale=self.wavelengths[start:stop] / self.n * self.f)
+            irradiance = u.real.square().add_(u.imag.square())
         if self.method == "fresnel":  # Fresnel's amplitude 1/(jλz)
             irradiance.mul_((lam_m * self.f).square().reciprocal().to(irradiance.dtype))
         return _bin(irradiance, self.out.size, self.s) if binned else irradiance

@@ -20,6 +20,7 @@ by what the largest scale needs. At ``λ = λa`` the result is the exact path's 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -183,6 +184,18 @@ def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray,
     return accs, len(groups)
 
 
+def _tap_rows(taps: torch.Tensor, weights: torch.Tensor, width: int) -> torch.Tensor:
+    """The ``(4, P)`` cubic taps as a sparse ``(P, width)`` matrix (taps repeated at the table's ends summed):
+    one sparse product reads the table's rows once, where four gathers and weighted sums pass over them
+    eight times."""
+    p = taps.shape[-1]
+    rows = torch.arange(p, device=taps.device).expand(4, p)
+    with warnings.catch_warnings():  # "sparse CSR support is in beta"; products with a dense matrix are not
+        warnings.simplefilter("ignore", UserWarning)
+        m = torch.sparse_coo_tensor(torch.stack([rows.reshape(-1), taps.reshape(-1)]), weights.reshape(-1), (p, width))
+        return m.coalesce().to_sparse_csr()
+
+
 def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: list, norms: list, side: int, bar) -> None:
     """Adds every wavelength's rescaled anchor into each ``accs[i]`` ``(C, M_i, M_i)``; queues device work only."""
     table = torch.zeros(side, side, dtype=torch.float64, device=coef.device)  # the summed-area table, reused
@@ -197,7 +210,8 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
             table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
             for k in members.tolist():
                 for i, ((idx, wts, block), acc, box) in enumerate(zip(taps, accs, boxes)):
-                    rows = _cubic_select(table[block, block], 0, idx[k], wts[k], work, f"y{i}")  # (M+1, L): whole rows, contiguous
+                    sub = table[block, block]
+                    rows = _tap_rows(idx[k], wts[k], sub.shape[0]) @ sub  # (M+1, L)
                     c = _cubic_select(rows, 1, idx[k], wts[k], work, f"x{i}")  # (M+1, M+1)
                     # the cubic may undershoot by rounding where the table is flat: no negative irradiance
                     torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
