@@ -46,3 +46,20 @@ def test_layered_mask_one_buffer_per_layer_equals_per_group_factors(monkeypatch)
         got = pmod._layered_mask(g, ps, w)
         assert got.dtype == want.dtype and float((got - want).abs().max()) < 1e-12
         assert float((got - 1).abs().max()) > 0.5  # particles are drawn
+
+
+def test_groups_hold_disks_of_similar_size_within_the_stencil_bound(monkeypatch):
+    """Each particle in exactly one group; a group's stencils (its largest disk's) are at most twice its
+    smallest disk's own, and hold at most ``_MAX_STENCIL_ELEMENTS`` pixels (unless one disk alone needs more)."""
+    g, _, radii, ps = _particles(monkeypatch, 7, 400, 4000)
+    groups = pmod._chunks(g, ps)
+    side = lambda r: 2 * (int(torch.ceil(r / g.spacing)) + 1) + 1  # noqa: E731
+    seen = torch.cat([c.radii for c in groups])
+    assert torch.equal(seen.sort().values, radii.sort().values)
+    for c in groups:
+        big, small = side(c.radii.max()), side(c.radii.min())
+        assert big**2 <= 2 * small**2
+        assert len(c) == 1 or len(c) * big**2 <= 4000
+    total = sum(len(c) * side(c.radii.max()) ** 2 for c in groups)
+    one_size = len(radii) * side(radii.max()) ** 2  # every stencil as large as the largest disk's
+    assert total < 0.6 * one_size

@@ -73,7 +73,8 @@ def test_sweep_without_factor_map_equals_the_factor_map_path(supersample, m):
     wl = [450e-9, 530e-9, 610e-9]
     sweep = PSFSweep(mask, grid, out, wl, supersample=supersample, check_sampling="ignore")
     got = sweep(0, 3, binned=False)
-    assert sweep._field is None and not sweep.work  # no complex aperture, no factor plane or product formed
+    n = sweep.grid.size  # no complex aperture, no factor plane or product formed
+    assert sweep._field is None and all(tuple(t.shape[-2:]) != (n, n) for t in sweep.work.values())
     lam_m = torch.tensor(wl, dtype=torch.float64)[:, None, None] / 1.4
     g = sweep.build(sweep.grid, lam_m, F, sweep.extra, torch.complex64) * mask.to(torch.complex64)
     u = fourier_window(g, sweep.grid, sweep.fine, (lam_m * F)[:, 0, 0], offset=sweep.offset)

@@ -179,16 +179,22 @@ def test_sub_samples_below_the_band_limited_rule_take_the_exact_path(case):
     torch.testing.assert_close(got.kernels, ref.kernels)
 
 
-def test_tap_rows_read_the_table_as_four_weighted_row_gathers():
-    """The sparse tap matrix (one pass over the table's rows) equals four gathers and weighted sums, the
-    taps that repeat the table's first and last rows (clipped edges) included."""
+def test_tap_rows_read_the_table_as_four_weighted_gathers_on_each_axis():
+    """The sparse tap matrix (one pass over the table's rows, then over those rows' columns) equals four
+    gathers and weighted sums per axis, for a window reading a block in the table's middle and one whose
+    taps repeat the table's first and last entries (clipped edges)."""
     torch.manual_seed(3)
-    table = torch.rand(57, 40, dtype=torch.float64)
-    sigma = np.array([0.7, 1.0, 1.04])  # 0.7 reaches past both ends: clipped, repeated taps
-    taps, weights, block = anchors._edge_indices(sigma, 9, 7, 8, "cpu")
-    sub = table[block, :]
-    assert (taps == 0).sum() > 4 and (taps == sub.shape[0] - 1).sum() > 4
-    for k in range(len(sigma)):
-        ref = sum(weights[k, d][:, None] * sub[taps[k, d]] for d in range(4))
-        got = anchors._tap_rows(taps[k], weights[k], sub.shape[0]) @ sub
-        assert torch.allclose(got, ref, rtol=0, atol=1e-14)
+    table = torch.rand(57, 57, dtype=torch.float64)
+    for sigma, m, pitch in [(np.array([0.7, 1.0, 1.04]), 9, 1.0), (np.array([0.98, 1.03]), 5, 0.5)]:
+        taps, weights, block = anchors._edge_indices(sigma, m, 7, 8, "cpu", pitch)
+        sub = table[block, block]
+        if pitch == 1.0:
+            assert (taps == 0).sum() > 4 and (taps == sub.shape[0] - 1).sum() > 4
+        else:
+            assert block.start > 0 and block.stop < 57
+        for k in range(len(sigma)):
+            rows = sum(weights[k, d][:, None] * sub[taps[k, d]] for d in range(4))
+            ref = sum(weights[k, d][None, :] * rows[:, taps[k, d]] for d in range(4))
+            tap = anchors._tap_rows(taps[k], weights[k], sub.shape[0])
+            got = torch.mm(tap @ sub, tap.t())
+            assert torch.allclose(got, ref, rtol=0, atol=1e-13)

@@ -373,13 +373,22 @@ def particle_mask(
 
 # --- drawing -------------------------------------------------------------------------------------
 def _chunks(grid: Grid, particles: ParticleSet):
-    """Split into groups whose draw_disks stencils hold at most ``_MAX_STENCIL_ELEMENTS`` pixels."""
+    """Groups for one draw_disks call each: by increasing radius, so that a group's stencils (as large as its
+    largest disk) stay within twice its smallest one's area, and at most ``_MAX_STENCIL_ELEMENTS`` pixels."""
     k = len(particles)
     if k == 0:
         return []
-    side = 2 * (int(math.ceil(float(particles.radii.max()) / grid.spacing)) + 1) + 1
-    step = max(1, _MAX_STENCIL_ELEMENTS // side**2)
-    return [ParticleSet(particles.centres[i : i + step], particles.radii[i : i + step]) for i in range(0, k, step)]
+    order = torch.argsort(particles.radii, stable=True)
+    sides = (2 * (torch.ceil(particles.radii[order] / grid.spacing).to(torch.int64) + 1) + 1).tolist()
+    groups, i = [], 0
+    while i < k:
+        j = i + 1
+        while j < k and sides[j] ** 2 <= 2 * sides[i] ** 2 and (j - i + 1) * sides[j] ** 2 <= _MAX_STENCIL_ELEMENTS:
+            j += 1
+        idx = order[i:j]
+        groups.append(ParticleSet(particles.centres[idx], particles.radii[idx]))
+        i = j
+    return groups
 
 
 def _real_mask(grid: Grid, particles: ParticleSet, tau: float) -> torch.Tensor:

@@ -17,7 +17,7 @@ import torch
 
 from .centred_dft import _unfold, centred_dft_matrix
 from .czt import bluestein, bluestein_chirps, zoom_dft_algorithm, zoom_dft_matrix
-from .grid import Grid
+from .grid import Grid, _buffer
 from .phase import real_dtype
 
 __all__ = ["factor_product_intensity"]
@@ -31,6 +31,12 @@ def _planes(f: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Te
         z = f * rows
         return z.real.contiguous(), z.imag.contiguous()
     return f.real * rows, f.imag * rows
+
+
+def _intensity(u: torch.Tensor, out: torch.Tensor | None) -> torch.Tensor:
+    if out is None:
+        return u.real.square().add_(u.imag.square())
+    return torch.mul(u.real, u.real, out=out).addcmul_(u.imag, u.imag)
 
 
 def _row_blocks(grid: Grid, width: int, k: int):
@@ -51,14 +57,16 @@ def _row_blocks(grid: Grid, width: int, k: int):
 
 
 def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scale: torch.Tensor, *,
-                             offset: float = 0.0, dtype: torch.dtype = torch.complex64) -> torch.Tensor:
+                             offset: float = 0.0, dtype: torch.dtype = torch.complex64, out_buffer: torch.Tensor | None = None,
+                             work: dict | None = None) -> torch.Tensor:
     """``|Σ_n mask[n]·fn(x_n² + y_n²)·exp(−2πj (x·x_n + y·y_n)/scale)|²`` at the samples of ``out``.
 
     What ``fourier_window(mask · factor_map, grid, out, scale, transform="czt", offset=offset)`` gives,
     squared, without the factor map (module docstring). ``fn``: float64 ``s`` ``(a, b)`` → complex
     ``dtype`` ``(K, a, b)`` (a method's ``pupil_factor.radial``); ``scale``: ``λ_m·z`` ``(K,)`` float64.
     Not differentiable (the rows are written into buffers): callers with a mask that needs gradients
-    form the factor map.
+    form the factor map. ``out_buffer``: a ``(K, M, M)`` tensor to write the result into; ``work``: a dict
+    in which the intermediate planes are kept and reused by the next call of the same shape.
 
     Shape:
         ``mask``: ``(N, N)`` real or complex on ``grid``; output ``(K, M, M)`` real, ``M = out.size``.
@@ -71,7 +79,7 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
     if algorithm == "matmul" and offset == 0.0:
         cs = centred_dft_matrix(n, m, step, dtype, dev)  # (K, 2T, N)
         cs_t = cs.transpose(-1, -2)
-        re, im = (torch.empty(k, n, cs.shape[-2], dtype=rdt, device=dev) for _ in range(2))
+        re, im = (_buffer(work, name, (k, n, cs.shape[-2]), rdt, dev) for name in ("re", "im"))
         for i0, i1, parts in _row_blocks(grid, n, k):
             f = grid.radial_rows(fn, i0, i1, dev)
             for rows, sel, flip in parts:
@@ -80,10 +88,9 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
                 re[:, rows] = zr @ cs_t
                 im[:, rows] = zi @ cs_t
         u = _unfold(torch.complex(cs @ re, cs @ im), m)  # (K, q_y, [A_x; B_x])
-        u = _unfold(u.transpose(-1, -2), m).transpose(-1, -2)
-        return u.real.square().add_(u.imag.square())
+        return _intensity(_unfold(u.transpose(-1, -2), m).transpose(-1, -2), out_buffer)
     start = (offset - out.centre * out.spacing) * grid.spacing / scale
-    along = torch.empty(k, n, m, dtype=dtype, device=dev)  # transformed along x
+    along = _buffer(work, "along", (k, n, m), dtype, dev)  # transformed along x
     if algorithm == "matmul":
         e = zoom_dft_matrix(n, m, step, start, dtype, dev)  # (K, m, N)
         e_t = e.transpose(-1, -2)
@@ -92,8 +99,7 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
             for rows, sel, flip in parts:
                 fr = f[..., sel, :].flip(-2) if flip else f[..., sel, :]
                 along[:, rows] = (fr * mask[rows]) @ e_t
-        u = e @ along
-        return u.real.square().add_(u.imag.square())
+        return _intensity(e @ along, out_buffer)
     chirps = bluestein_chirps(n, m, step[:, None, None], start[:, None, None], dtype, dev)  # both axes: same frequencies
     width = chirps[3]
     for i0, i1, parts in _row_blocks(grid, width, k):
@@ -101,7 +107,7 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
         for rows, sel, flip in parts:
             fr = f[..., sel, :].flip(-2) if flip else f[..., sel, :]
             along[:, rows] = bluestein(fr * mask[rows], chirps)
-    intensity = torch.empty(k, m, m, dtype=rdt, device=dev)
+    intensity = torch.empty(k, m, m, dtype=rdt, device=dev) if out_buffer is None else out_buffer
     cols = max(1, _BLOCK_ELEMENTS // max(1, k * width))
     for j0 in range(0, m, cols):
         u = bluestein(along[..., j0 : j0 + cols].transpose(-1, -2), chirps)  # (K, cols, m): along y

@@ -100,9 +100,10 @@ class PSFSweep:
             self._field = self.mask.to(self.cdt)
         return self._field
 
-    def __call__(self, start: int, stop: int, binned: bool = True) -> torch.Tensor:
+    def __call__(self, start: int, stop: int, binned: bool = True, out: torch.Tensor | None = None) -> torch.Tensor:
         """The PSF of wavelengths ``start:stop``; ``binned=False`` gives the sub-samples themselves
-        (``(j − i, M·s, M·s)`` on ``supersampled_window(out, s)``; czt Ochoa/Fresnel only)."""
+        (``(j − i, M·s, M·s)`` on ``supersampled_window(out, s)``; czt Ochoa/Fresnel only), written into
+        ``out`` when given (a caller's buffer, reused from call to call)."""
         if not (0 <= start < stop <= len(self.wavelengths)):
             raise ParameterError(f"wavelength range must satisfy 0 ≤ start < stop ≤ {len(self.wavelengths)}, "
                                  f"got {start}:{stop}")
@@ -120,7 +121,8 @@ class PSFSweep:
         if fn is not None:
             # the factor a block of rows at a time, multiplied and transformed at once (no plane of it)
             irradiance = factor_product_intensity(self.mask, self.grid, fn, self.fine, (lam_m * self.f)[..., 0, 0],
-                                                  offset=self.offset, dtype=self.cdt)
+                                                  offset=self.offset, dtype=self.cdt, work=self.work,
+                                                  out_buffer=None if binned else out)
         elif self.cache is not None:
             key = factor_key(self.method, self.grid, self.wavelengths[start:stop].tolist(), True, self.n, self.f, self.f,
                              self.lens, self.cdt, dev)
@@ -144,4 +146,6 @@ class PSFSweep:
             irradiance = u.real.square().add_(u.imag.square())
         if self.method == "fresnel":  # Fresnel's amplitude 1/(jλz)
             irradiance.mul_((lam_m * self.f).square().reciprocal().to(irradiance.dtype))
-        return _bin(irradiance, self.out.size, self.s) if binned else irradiance
+        if binned:
+            return _bin(irradiance, self.out.size, self.s)
+        return irradiance if out is None or irradiance is out else out.copy_(irradiance)

@@ -29,6 +29,7 @@ from ..optics.grid import Grid
 from ..optics.lens import lens_path
 from ..optics.ochoa import ochoa_path
 from ..optics.sampling import band_limited_supersample
+from ..optics.phase import real_dtype
 from ..optics.sweep import PSFSweep
 
 __all__ = ["ANCHOR_WAVES", "MAX_SCALE", "support_radius", "sub_samples_resolve", "residual_path", "anchor_groups", "scaled_accumulate"]
@@ -128,23 +129,6 @@ def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch:
             torch.as_tensor(weights, dtype=torch.float64, device=device), slice(first, int(taps.max()) + 1))
 
 
-def _cubic_select(table: torch.Tensor, dim: int, taps: torch.Tensor, weights: torch.Tensor, work: dict,
-                  name: str) -> torch.Tensor:
-    """``table`` read at the points whose taps and weights are ``(4, P)`` along ``dim``, into reused buffers."""
-    shape = list(table.shape)
-    shape[dim] = taps.shape[-1]
-    res = work.get(name)
-    if res is None or list(res.shape) != shape:
-        res = work[name] = table.new_empty(shape)
-        work[name + "tap"] = table.new_empty(shape)
-    tap = work[name + "tap"]
-    res.zero_()
-    for d in range(4):
-        torch.index_select(table, dim, taps[d], out=tap)
-        res.addcmul_(tap, weights[d] if dim == table.ndim - 1 else weights[d][:, None])
-    return res
-
-
 def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray, w: torch.Tensor, total: torch.Tensor,
                       *, supersample: int, tolerance: float, bar=None, also=(), **sweep_kwargs) -> tuple[list, int]:
     """``Σ_k w[:, k] · I_k`` as :func:`~torchglare.spectral.psf._accumulate` gives it, from anchor propagations.
@@ -199,23 +183,25 @@ def _tap_rows(taps: torch.Tensor, weights: torch.Tensor, width: int) -> torch.Te
 def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: list, norms: list, side: int, bar) -> None:
     """Adds every wavelength's rescaled anchor into each ``accs[i]`` ``(C, M_i, M_i)``; queues device work only."""
     table = torch.zeros(side, side, dtype=torch.float64, device=coef.device)  # the summed-area table, reused
-    work: dict = {}
     boxes = [acc.new_empty(acc.shape[-2:]) for acc in accs]
     n = sweep.grid.size
     chunk = max(1, min(len(groups), 2**28 // max(1, 4 * n * n + 2 * (side - 1) ** 2)))  # as spectral_psf's chunks
+    fine_all = None
     for start in range(0, len(groups), chunk):
-        fine = sweep(start, min(start + chunk, len(groups)), binned=False)  # anchors propagated together: cheaper
-        for j, (members, _) in enumerate(groups[start : start + chunk]):
+        stop = min(start + chunk, len(groups))
+        if fine_all is None:
+            fine_all = table.new_empty((stop - start, side - 1, side - 1), dtype=real_dtype(sweep.cdt))
+        fine = sweep(start, stop, binned=False, out=fine_all[: stop - start])  # anchors propagated together
+        for j, (members, _) in enumerate(groups[start:stop]):
             table[1:, 1:].copy_(fine[j])
             table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
             for k in members.tolist():
                 for i, ((idx, wts, block), acc, box) in enumerate(zip(taps, accs, boxes)):
-                    sub = table[block, block]
-                    rows = _tap_rows(idx[k], wts[k], sub.shape[0]) @ sub  # (M+1, L)
-                    c = _cubic_select(rows, 1, idx[k], wts[k], work, f"x{i}")  # (M+1, M+1)
+                    sub = table[block, block]  # the block the window reads: its rows, then their columns
+                    tap = _tap_rows(idx[k], wts[k], sub.shape[0])
+                    c = torch.mm(tap @ sub, tap.t())  # (M+1, M+1)
                     # the cubic may undershoot by rounding where the table is flat: no negative irradiance
                     torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
                     acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])
             if bar is not None:
                 bar.update(len(members))
-        del fine
