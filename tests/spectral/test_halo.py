@@ -46,3 +46,17 @@ def test_halo_fraction_beyond_decreases_with_radius():
     eye = Eye(2e-3, particles=Particles(area_fraction=0.01, transmission=0.0, phase=0.0, seed=1))
     f = [halo_fraction_beyond(eye, r, 555e-9) for r in (1e-5, 1e-4, 1e-3, 1e-2)]
     assert f == sorted(f, reverse=True) and f[0] < 0.01 * 1.01 and f[-1] < f[0] / 20
+
+
+def test_mean_profile_in_blocks_of_radii_equals_one_pass(monkeypatch):
+    """The halos' sum evaluated a block of radii at a time (small temporaries) is the one-pass sum."""
+    from torchglare.spectral import halo
+
+    eye = Eye(2e-3)
+    rho = torch.linspace(0.0, 400e-6, 301, dtype=torch.float64).reshape(7, 43)
+    monkeypatch.setattr(halo, "_BLOCK", 1 << 40)
+    whole = halo.mean_profile(eye, rho, 550e-9)
+    monkeypatch.setattr(halo, "_BLOCK", 1)  # one radius per block
+    blocks = halo.mean_profile(eye, rho, 550e-9)
+    assert blocks.shape == rho.shape
+    assert torch.allclose(blocks, whole, rtol=1e-14, atol=0)

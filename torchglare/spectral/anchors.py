@@ -184,6 +184,9 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
     """Adds every wavelength's rescaled anchor into each ``accs[i]`` ``(C, M_i, M_i)``; queues device work only."""
     table = torch.zeros(side, side, dtype=torch.float64, device=coef.device)  # the summed-area table, reused
     boxes = [acc.new_empty(acc.shape[-2:]) for acc in accs]
+    # the reads' outputs, reused (megabytes per wavelength: as fresh blocks, glibc maps and faults them in)
+    reads = [(table.new_empty(idx.shape[-1], block.stop - block.start), table.new_empty(idx.shape[-1], idx.shape[-1]))
+             for idx, _, block in taps]
     n = sweep.grid.size
     chunk = max(1, min(len(groups), 2**28 // max(1, 4 * n * n + 2 * (side - 1) ** 2)))  # as spectral_psf's chunks
     fine_all = None
@@ -199,7 +202,8 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
                 for i, ((idx, wts, block), acc, box) in enumerate(zip(taps, accs, boxes)):
                     sub = table[block, block]  # the block the window reads: its rows, then their columns
                     tap = _tap_rows(idx[k], wts[k], sub.shape[0])
-                    c = torch.mm(tap @ sub, tap.t())  # (M+1, M+1)
+                    rows, c = reads[i]
+                    torch.mm(torch.mm(tap, sub, out=rows), tap.t(), out=c)  # (M+1, L), then (M+1, M+1)
                     # the cubic may undershoot by rounding where the table is flat: no negative irradiance
                     torch.sub(c[1:, 1:], c[:-1, 1:], out=box).sub_(c[1:, :-1]).add_(c[:-1, :-1]).clamp_(min=0.0)
                     acc.addcmul_(coef[:, k, None, None] * norms[i], box[None])

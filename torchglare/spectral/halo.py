@@ -24,6 +24,7 @@ _RING = torch.linspace(-0.5, 0.5, 9, dtype=torch.float64) * math.pi
 
 
 _FIRST_ZERO = 3.8317
+_BLOCK = 1 << 19  # float64 samples of one block's temporaries (4 MB): full-size ones were 0.7 million page faults
 
 
 def _airy_mean(v: torch.Tensor) -> torch.Tensor:
@@ -60,8 +61,13 @@ def mean_profile(eye, radii: torch.Tensor, wavelength: float) -> torch.Tensor:
         # sum over a radius histogram: the halos depend on each particle's radius only
         hist_r, counts = torch.unique(torch.round(r / 1e-8) * 1e-8, return_counts=True)
         amp = (math.pi * hist_r**2 / (lam * f)) ** 2 * counts.to(torch.float64)
-        v = k * hist_r[:, None] * rho.reshape(-1)[None, :] / f
-        out = out + weight * (amp[:, None] * _airy_mean(v)).sum(0).reshape(rho.shape) / area
+        flat = rho.reshape(-1)
+        halos = torch.empty_like(flat)
+        step = max(1, _BLOCK // (hist_r.numel() * _RING.numel()))  # radii per block: its temporaries stay small
+        for i in range(0, flat.numel(), step):
+            v = k * hist_r[:, None] * flat[None, i : i + step] / f
+            halos[i : i + step] = (amp[:, None] * _airy_mean(v)).sum(0)
+        out = out + weight * halos.reshape(rho.shape) / area
     return out
 
 
