@@ -11,10 +11,11 @@ Each figure has two rows, both with the same spectral PSF and response:
   scene without them, then the response is applied.
 
 The PSF is the one :class:`~torchglare.Glare` plans for the scene, capped as in ``torchglare demo``
-(16 wavelengths, a 129-pixel window, a 2048² pupil grid) so that it takes under a minute on two CPU
-cores; reference white is the 99th percentile of the scene's luminance, reference black 0.
+(64 wavelengths, a 257-pixel window, an 8192² pupil grid: the night scene's folded particle halos stay
+below 1 JND), at the demo's 960×540 so that the top row is the demo's picture; under a minute on two CPU
+cores. Reference white and black are the library's automatic ones, as the demo's.
 
-    python examples/fig14_15_scenes.py            # about 1 minute on 2 CPU cores (PSFs cached after)
+    python examples/fig14_15_scenes.py            # under a minute on 2 CPU cores (PSFs cached after)
     python examples/fig14_15_scenes.py --quick
 
 Writes ``examples/figures/fig14_day.png`` and ``examples/figures/fig15_night.png``.
@@ -34,7 +35,7 @@ from torchglare.scenes import daytime, night_driving
 
 from _common import arguments, downscale
 
-CAPS = dict(max_wavelengths=16, max_window=129, max_pupil_size=2048)  # as torchglare demo
+CAPS = dict(max_wavelengths=64, max_window=257, max_pupil_size=8192)  # as torchglare demo
 QUICK = dict(max_wavelengths=4, max_window=21, max_pupil_size=512)
 
 
@@ -59,11 +60,11 @@ def render(scene, caps: dict, width: int) -> torch.Tensor:
 
 def main() -> None:
     args = arguments(__doc__)
-    h, w = (108, 192) if args.quick else (360, 640)  # rendered at the figure's size: the needles at its pixels
+    h, w = (108, 192) if args.quick else (540, 960)  # rendered at the figure's size: the needles at its pixels
     caps = QUICK if args.quick else CAPS
     for scene, name in ((daytime(h, w, dtype=torch.float64), "fig14_day"), (night_driving(h, w, dtype=torch.float64),
                                                                           "fig15_night")):
-        write_png(args.out / f"{name}.png", render(scene, caps, min(w, 640)))
+        write_png(args.out / f"{name}.png", render(scene, caps, w))
 
 
 if __name__ == "__main__":

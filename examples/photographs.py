@@ -39,7 +39,7 @@ PHOTOS = (  # file, exposure (× → cd/m²), horizontal field of view (degrees)
     ("CandleGlass.exr", 50.0, 40.0, "photo_candleglass", True),
 )
 CROP = 280  # pixels of the 1:1 crop around the brightest pixel
-CAPS = dict(max_wavelengths=16, max_window=129, max_pupil_size=2048)
+CAPS = dict(max_wavelengths=64, max_window=257, max_pupil_size=8192)  # as torchglare demo
 QUICK = dict(max_wavelengths=4, max_window=21, max_pupil_size=512)
 
 

@@ -10,9 +10,12 @@ from pathlib import Path
 
 __all__ = ["demo", "render", "render_one", "render_many", "psf", "view"]
 
-# demo presets: (size, max wavelengths, max window pixels, max pupil grid)
-DEMO_DEFAULT = ((960, 540), 16, 129, 2048)
+# demo presets: (size, max wavelengths, max window pixels, max pupil grid). The default's pupil grid keeps the
+# night scene's folded particle halos below 1 JND (0.29; 18 at 2048), its window and wavelengths draw fine,
+# long needles without chromatic speckle: a first run of about 20 s on 2 cores
+DEMO_DEFAULT = ((960, 540), 64, 257, 8192)
 DEMO_QUICK = ((192, 108), 4, 21, 512)
+VIEW_CAPS = (16, 129, 2048)  # the viewer's scenes: a change of eye or scene recomputes in a few seconds
 _PAPER_PUPIL = {"day": 1e-3, "night": 3e-3}  # Sec. 7.3
 
 
@@ -225,7 +228,7 @@ def view(args) -> int:
         scene = SCENES[args.scene](h, w, seed=0, dtype=torch.float64)
         image, source = scene.image, f"scene:{args.scene}"
         settings = {"fov": math.degrees(scene.field_of_view), "pupil_radius": scene.pupil_radius,
-                    **dict(zip(("max_wavelengths", "max_window", "max_pupil_size"), DEMO_DEFAULT[1:])), **settings}
+                    **dict(zip(("max_wavelengths", "max_window", "max_pupil_size"), VIEW_CAPS)), **settings}
     if args.fov is not None:
         settings["fov"] = args.fov
     if "fov" not in settings:
