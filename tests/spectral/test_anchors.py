@@ -170,13 +170,33 @@ def test_shared_windows_come_back_from_the_cache(tmp_path):
     assert alone.info["cache_key"] != again[1].info["cache_key"]
 
 
-def test_sub_samples_below_the_band_limited_rule_take_the_exact_path(case):
+def test_sub_samples_below_the_band_limited_rule_are_scaled_too(case):
+    """Coarser sub-samples than the band-limited rule are point samples of the pixel on the exact path as on the
+    scaled one. Scaled from anchors, the kernels stay within twice the exact path's own error against a resolved
+    reference (here, at half the rule's sub-samples: 2.0 % against 1.05 %; at 16 of the 36 that a 29 µm pixel
+    needs, 0.51 % against 0.48 %), from a third of the propagations."""
     eye, grid, kw = case
     coarse = dict(kw, supersample=4)  # the rule asks for 8 at 6.49 µm, 380 nm, 3 mm
     got = spectral_psf(eye, grid, **coarse)
-    ref = spectral_psf(eye, grid, anchor_waves=None, **coarse)
-    assert got.info["propagations"] == 41 and got.info["anchor_waves"] == 0.0
-    torch.testing.assert_close(got.kernels, ref.kernels)
+    exact = spectral_psf(eye, grid, anchor_waves=None, **coarse)
+    ref = spectral_psf(eye, grid, anchor_waves=None, **kw)  # 8 sub-samples: resolved
+    assert got.info["propagations"] < 41 // 2 and got.info["anchor_waves"] > 0 and got.info["supersample"] == 4
+    assert _l1(got, exact) < 0.02
+    assert _l1(got, ref) < 2.2 * _l1(exact, ref)
+
+
+def test_coarse_sub_samples_scale_each_window_from_its_own_anchors(case):
+    """A second window (the fovea's) that the first window's coarse sub-samples cannot hold is scaled from
+    anchors at its own sub-samples: as close to its exact PSF as a window alone."""
+    eye, grid, kw = case
+    fovea = optics.Grid(31, 31 * 2.08e-6)
+    coarse = dict(kw, supersample=4, also=((fovea, 3),))
+    display, foveal = spectral_psf(eye, grid, **coarse)
+    alone = spectral_psf(eye, grid, **dict(kw, out=fovea, supersample=3))
+    exact = spectral_psf(eye, grid, anchor_waves=None, **dict(kw, out=fovea, supersample=3))
+    assert foveal.out == fovea and foveal.info["supersample"] == 3 and display.info["supersample"] == 4
+    torch.testing.assert_close(foveal.kernels, alone.kernels)
+    assert _l1(foveal, exact) < 0.005
 
 
 def test_tap_rows_read_the_table_as_four_weighted_gathers_on_each_axis():

@@ -64,8 +64,10 @@ def sub_samples_resolve(mask: torch.Tensor, grid: Grid, out: Grid, wavelengths, 
                         refractive_index: float) -> bool:
     """Whether ``out``'s sub-samples meet the band-limited rule (:func:`~torchglare.optics.band_limited_supersample`)
     at the shortest wavelength: only then do they hold each pixel's light as cell means that can be re-divided
-    at scaled pixel edges. (The mask's outermost open sample, less one grid spacing for its anti-aliased
-    edge, stands for the pupil radius.) Coarser sub-samples leave each wavelength to its own propagation."""
+    at scaled pixel edges, for ``out`` and any finer window. (The mask's outermost open sample, less one grid
+    spacing for its anti-aliased edge, stands for the pupil radius.) Coarser sub-samples are point samples of
+    the pixel, as on the exact path: each window is then scaled from anchors at its own sub-samples
+    (:func:`~torchglare.spectral.spectral_psf`), within twice the exact path's own error at those sub-samples."""
     radius = max(0.0, support_radius(mask, grid) - grid.spacing)
     lam = float(np.min(wavelengths)) / refractive_index
     return int(supersample) >= band_limited_supersample(out.spacing, radius, lam, focal_length)

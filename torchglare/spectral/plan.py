@@ -186,7 +186,7 @@ def plan_glare(
     rod_saturation: float = 10.0,
     visible_error: float = 0.5,
     peak_factor: float = 10.0,
-    max_supersample: int = 16,
+    max_supersample: int = 64,
     max_pupil_size: int = 16384,
 ) -> GlarePlan:
     """Decide what a spectral PSF must hold for a source of ``source_luminance`` on a background.
