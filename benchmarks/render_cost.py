@@ -13,9 +13,10 @@ spectral_psf's default switched off before the command line starts:
 
 Cases: ``torchglare --help`` (start-up: the parser imports the viewer's options, hence torch); a 1000×1000 photograph (CandleGlass from ``/work/shared/data/openexr-images``, centre crop, resized;
 skipped if absent) at ``--fov 40``; a 3×3-pixel source of 1e5 cd/m² on 0.05 cd/m², 768², ``--fov 20``;
-``torchglare demo`` (first run).
+``torchglare demo`` (first run); ``wide``: the same source on a 512² image at ``--fov 60`` (an augmentation-sized
+picture: coarse pixels, whose band-limited rule asks for 36 sub-samples).
 
-    python -m benchmarks.render_cost [--no-exact] [--cases help photo src3 demo demo-quick src3-capped] [--name NAME]
+    python -m benchmarks.render_cost [--no-exact] [--cases help photo src3 demo wide demo-quick src3-capped] [--name NAME]
 
 ``demo-quick`` (``demo --quick``) and ``src3-capped`` (the 3×3 source with ``--max-pupil-size 1024
 --max-window 101``) are small enough to run the exact path beside the default on a loaded machine.
@@ -44,6 +45,7 @@ PHOTO = Path("/work/shared/data/openexr-images/CandleGlass.exr")
 EXACT = ("import sys, torchglare.spectral.psf as m; m.spectral_psf.__kwdefaults__['anchor_waves'] = None; "
          "from torchglare.cli import main; sys.exit(main(sys.argv[1:]))")
 FAST = "import sys; from torchglare.cli import main; sys.exit(main(sys.argv[1:]))"
+DEFAULT_CASES = ["help", "photo", "src3", "demo", "wide"]
 
 
 def make_inputs(folder: Path, cases) -> dict:
@@ -71,6 +73,11 @@ def make_inputs(folder: Path, cases) -> dict:
         made["demo"] = []
     if "demo-quick" in cases:
         made["demo-quick"] = ["--quick"]
+    if "wide" in cases:
+        im = torch.full((3, 512, 512), 0.05)
+        im[:, 255:258, 255:258] = 1e5
+        write_exr(folder / "wide.exr", im, pixel_type="float")
+        made["wide"] = ["wide.exr", "--fov", "60"]
     if "src3-capped" in cases:
         if "src3" not in made:
             im = torch.full((3, 768, 768), 0.05)
@@ -194,8 +201,8 @@ def write(rows: list[dict], header: str, name: str = "render_cost") -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--no-exact", action="store_true", help="skip the exact path (and the error columns)")
-    p.add_argument("--cases", nargs="+", default=["help", "photo", "src3", "demo"],
-                   choices=["help", "photo", "src3", "demo", "demo-quick", "src3-capped"])
+    p.add_argument("--cases", nargs="+", default=DEFAULT_CASES,
+                   choices=[*DEFAULT_CASES, "demo-quick", "src3-capped"])
     p.add_argument("--name", default="render_cost", help="results file name (benchmarks/results/NAME.{md,csv})")
     args = p.parse_args()
     start = os.getloadavg()
@@ -206,7 +213,7 @@ def main() -> None:
               f"{os.cpu_count()} cores, torch {torch.__version__}, commit {commit}. Load average (1/5/15 min) "
               f"{'/'.join(f'{x:.2f}' for x in start)} at the start, {'/'.join(f'{x:.2f}' for x in os.getloadavg())} at "
               f"the end; {time.perf_counter() - t0:.0f} s in all. Command: `python -m benchmarks.render_cost"
-              f"{' --no-exact' if args.no_exact else ''}{' --cases ' + ' '.join(args.cases) if args.cases != ['help', 'photo', 'src3', 'demo'] else ''}"
+              f"{' --no-exact' if args.no_exact else ''}{' --cases ' + ' '.join(args.cases) if args.cases != DEFAULT_CASES else ''}"
               f"{' --name ' + args.name if args.name != 'render_cost' else ''}`. uncached/cached: wall clock of the command (start-up "
               f"included) with an empty cache, then on the cache it filled; user/sys: its CPU time (uncached run); cached_cpu: user + sys of the cached run; cached png Δ: its PNGs against the uncached run's, in 1/255 (the cache must change nothing). "
               f"fast: the default (spectral scaling); exact: one propagation per wavelength (spectral_psf's "

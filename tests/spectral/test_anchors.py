@@ -218,3 +218,11 @@ def test_tap_rows_read_the_table_as_four_weighted_gathers_on_each_axis():
             tap = anchors._tap_rows(taps[k], weights[k], sub.shape[0])
             got = torch.mm(tap @ sub, tap.t())
             assert torch.allclose(got, ref, rtol=0, atol=1e-13)
+
+
+def test_summed_area_table_is_the_two_cumulative_sums_bitwise():
+    torch.manual_seed(4)
+    plane = torch.rand(37, 29, dtype=torch.float64)
+    want = plane.cumsum(-1).cumsum(-2)
+    got = anchors._summed_area_(plane.clone())
+    assert torch.equal(got, want)

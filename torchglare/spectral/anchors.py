@@ -170,6 +170,16 @@ def scaled_accumulate(mask: torch.Tensor, grid: Grid, out: Grid, wl: np.ndarray,
     return accs, len(groups)
 
 
+def _summed_area_(plane: torch.Tensor) -> torch.Tensor:
+    """``plane.cumsum(-1).cumsum(-2)`` in place, bitwise: the cumulative sum down the columns as one row added
+    to the next (a contiguous pass each; torch's in-place cumsum along dim −2 strides through the plane, 3-5×
+    slower on 7525² float64)."""
+    plane.cumsum_(dim=-1)
+    for i in range(1, plane.shape[-2]):
+        plane[i].add_(plane[i - 1])
+    return plane
+
+
 def _tap_rows(taps: torch.Tensor, weights: torch.Tensor, width: int) -> torch.Tensor:
     """The ``(4, P)`` cubic taps as a sparse ``(P, width)`` matrix (taps repeated at the table's ends summed):
     one sparse product reads the table's rows once, where four gathers and weighted sums pass over them
@@ -199,7 +209,7 @@ def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: 
         fine = sweep(start, stop, binned=False, out=fine_all[: stop - start])  # anchors propagated together
         for j, (members, _) in enumerate(groups[start:stop]):
             table[1:, 1:].copy_(fine[j])
-            table[1:, 1:].cumsum_(dim=-1).cumsum_(dim=-2)
+            _summed_area_(table[1:, 1:])
             for k in members.tolist():
                 for i, ((idx, wts, block), acc, box) in enumerate(zip(taps, accs, boxes)):
                     sub = table[block, block]  # the block the window reads: its rows, then their columns
