@@ -226,3 +226,17 @@ def test_summed_area_table_is_the_two_cumulative_sums_bitwise():
     want = plane.cumsum(-1).cumsum(-2)
     got = anchors._summed_area_(plane.clone())
     assert torch.equal(got, want)
+
+
+def test_a_window_finer_than_twice_the_anchors_sub_samples_gets_its_own(case):
+    """Resolved sub-samples are shared with a window whose pixels are at least two of them wide; a finer
+    window (here 1.2 µm pixels against 0.81 µm sub-samples: read from the shared table it came out 35–50 %
+    off in kernel L1 on the demo's day scene) is scaled from anchors at its own sub-samples."""
+    eye, grid, kw = case  # 6.49 µm pixels, 8 sub-samples: 0.81 µm
+    wide, fine = optics.Grid(21, 21 * 2.08e-6), optics.Grid(21, 21 * 1.2e-6)
+    _, shared, own = spectral_psf(eye, grid, **dict(kw, also=((wide, 3), (fine, 5))))
+    assert shared.info["supersample"] == 8 and own.info["supersample"] == 5
+    alone = spectral_psf(eye, grid, **dict(kw, out=fine, supersample=5))
+    torch.testing.assert_close(own.kernels, alone.kernels)
+    exact = spectral_psf(eye, grid, anchor_waves=None, **dict(kw, out=fine, supersample=5))
+    assert _l1(own, exact) < 0.005

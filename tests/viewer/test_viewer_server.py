@@ -173,7 +173,8 @@ def test_progress_reports_the_librarys_tqdm_bars(viewer):
     t.join()
     bars = [b for p in seen for b in p["bars"] if b["desc"] == "spectral PSF"]
     assert any(p["busy"] for p in seen) and bars, seen[:3]
-    assert all(b["total"] == 9 and 0 <= b["n"] <= 9 for b in bars)
+    # 9 wavelengths per window that has anchors of its own (the fovea's, where the display's sub-samples are coarse)
+    assert all(b["total"] in (9, 18) and 0 <= b["n"] <= b["total"] for b in bars)
     assert json.loads(request(url, "GET", "/api/progress")[1])["busy"] is False
 
 

@@ -24,7 +24,8 @@ __all__ = ["SpectralPSF", "spectral_psf", "DEFAULT_WAVELENGTHS"]
 DEFAULT_WAVELENGTHS = wavelength_samples(380e-9, 780e-9, 5e-9)
 """The dense default: 81 wavelengths, 380–780 nm in 5 nm steps."""
 
-_VERSION = 4  # 4: coarse sub-samples scaled per window (were the exact path); 3: blind channels get the radiant kernel
+_VERSION = 5  # 5: a window finer than half the anchors' sub-samples gets its own; 4: coarse sub-samples scaled per
+# window (were the exact path); 3: channels blind to every wavelength get the radiant kernel (were NaN)
 
 
 @dataclass
@@ -222,9 +223,12 @@ def spectral_psf(
     w = _channel_weights(weights, wl, power, dlam, mask.device)
     total = retinal_power(mask, grid, wavelength=torch.as_tensor(wl, dtype=torch.float64, device=mask.device),
                           distance=f, refractive_index=n, method=method)  # (K,)
-    # sub-samples that meet the band-limited rule hold cell means that every window can re-divide: the windows share
-    # the anchors; coarser ones are point samples, and each window is scaled from anchors at its own sub-samples
-    shared = scaled and sub_samples_resolve(mask, grid, out, wl, supersample, f, n)
+    # sub-samples that meet the band-limited rule hold cell means that a window of pixels at least twice as wide
+    # can re-divide: such windows share the anchors; coarser sub-samples are point samples, and every other window
+    # is scaled from anchors at its own sub-samples
+    resolved = scaled and sub_samples_resolve(mask, grid, out, wl, supersample, f, n)
+    shared = [i == 0 or (resolved and out.spacing / supersample <= 0.5 * g.spacing * (1 + 1e-9))
+              for i, (g, _) in enumerate(windows)] if scaled else [False] * len(windows)
     accs, anchors = _accumulate_windows(mask, grid, windows, wl, w, total, scaled=scaled, shared=shared,
                                         chunk_size=chunk_size,
                                         progress=progress, anchor_waves=anchor_waves, focal_length=f,
@@ -232,9 +236,9 @@ def spectral_psf(
                                         check_sampling=check_sampling)
     radiant = float((power * dlam).sum())
     results = []
-    for (g, ss), acc, key in zip(windows, accs, keys):
+    for (g, ss), acc, key, common in zip(windows, accs, keys, shared):
         info = {"method": method, "transform": transform, "grid": [grid.size, grid.width],
-                "supersample": int(supersample if shared else ss), "lens": lens, "channels": list(CHANNELS),
+                "supersample": int(supersample if common else ss), "lens": lens, "channels": list(CHANNELS),
                 "wavelength_count": int(len(wl)), "cache_key": key or "", "focal_length": f, "refractive_index": n,
                 "radiant": radiant, "propagations": int(anchors), "anchor_waves": float(anchor_waves) if scaled else 0.0}
         results.append(_normalised(acc, g, w, total, wl, weights, power * dlam, mask.dtype, info))
@@ -287,38 +291,40 @@ def _channel_weights(weights: np.ndarray, wl: np.ndarray, power: np.ndarray, dla
     return torch.as_tensor(w, dtype=torch.float64, device=device)
 
 
-def _accumulate_windows(mask, grid: Grid, windows, wl, w, total, *, scaled: bool, shared: bool, chunk_size, progress,
+def _accumulate_windows(mask, grid: Grid, windows, wl, w, total, *, scaled: bool, shared: list, chunk_size, progress,
                         anchor_waves, focal_length, refractive_index, method, transform, lens, check_sampling) -> tuple[list, int]:
     """``([Σ_k w[:, k]·I_k per window], propagations)``: the anchor propagations rescaled to every wavelength
-    (``scaled``; the windows read from the first window's anchors where ``shared``, else each from its own), or
-    one propagation per wavelength and window, in chunks of ``chunk_size`` wavelengths."""
+    (``scaled``; the windows marked in ``shared`` read from the first window's anchors, the others each from its
+    own), or one propagation per wavelength and window, in chunks of ``chunk_size`` wavelengths."""
     (out, supersample) = windows[0]
     m = max(g.size * ss for g, ss in windows) // max(1, int(supersample))
     if chunk_size is None:
         budget = 2**28  # complex samples in flight per chunk (~2 GB in complex64 with temporaries)
         chunk_size = max(1, min(len(wl), budget // max(1, 4 * grid.size**2 + 2 * (m * supersample) ** 2)))
     chunks = [range(i, min(i + chunk_size, len(wl))) for i in range(0, len(wl), chunk_size)]
-    bar = tqdm(total=len(wl) * (1 if scaled and shared else len(windows)), desc="spectral PSF", unit="λ",
+    alone = [i for i in range(1, len(windows)) if not shared[i]]  # scaled from anchors of their own
+    bar = tqdm(total=len(wl) * (1 + len(alone) if scaled else len(windows)), desc="spectral PSF", unit="λ",
                disable=(len(chunks) < 2) if progress is None else not progress)
     optics = dict(focal_length=focal_length, refractive_index=refractive_index, method=method, lens=lens,
                   check_sampling=check_sampling)
-    if scaled and shared:
-        accs, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample,
-                                          tolerance=float(anchor_waves), bar=bar, also=[g for g, _ in windows[1:]],
-                                          **optics)
-    elif scaled:
-        accs, anchors = [], 0
-        for g, ss in windows:
-            acc, count = scaled_accumulate(mask, grid, g, wl, w, total, supersample=ss, tolerance=float(anchor_waves),
+    accs, anchors = [None] * len(windows), 0
+    if scaled:
+        common = [i for i in range(1, len(windows)) if shared[i]]
+        got, anchors = scaled_accumulate(mask, grid, out, wl, w, total, supersample=supersample,
+                                         tolerance=float(anchor_waves), bar=bar, also=[windows[i][0] for i in common],
+                                         **optics)
+        for i, acc in zip([0, *common], got):
+            accs[i] = acc
+        for i in alone:
+            g, ss = windows[i]
+            got, count = scaled_accumulate(mask, grid, g, wl, w, total, supersample=ss, tolerance=float(anchor_waves),
                                            bar=bar, **optics)
-            accs += acc
-            anchors += count
+            accs[i], anchors = got[0], anchors + count
     else:
-        accs = []
-        for g, ss in windows:
+        for i, (g, ss) in enumerate(windows):
             # arguments, support and sampling are checked once here; the loop below reads no device value
             sweep = PSFSweep(mask, grid, g, wl, transform=transform, supersample=ss, **optics)
-            accs.append(_accumulate(sweep, w, chunks, g.size, bar))
+            accs[i] = _accumulate(sweep, w, chunks, g.size, bar)
         anchors = len(wl)
     bar.close()
     return accs, anchors
