@@ -200,24 +200,37 @@ def test_coarse_sub_samples_scale_each_window_from_its_own_anchors(case):
 
 
 def test_tap_rows_read_the_table_as_four_weighted_gathers_on_each_axis():
-    """The sparse tap matrix (one pass over the table's rows, then over those rows' columns) equals four
-    gathers and weighted sums per axis, for a window reading a block in the table's middle and one whose
-    taps repeat the table's first and last entries (clipped edges)."""
+    """The sparse tap matrix (one pass over the table's rows, then over those rows' columns) equals the cubic
+    convolution's four clipped gathers and weighted sums per axis (taps beyond the table repeat its ends), for
+    a window reading a block in the table's middle, one whose taps reach past both ends, and a table shorter
+    than four entries; each edge's taps are distinct and ascending (a canonical sparse row)."""
     torch.manual_seed(3)
-    table = torch.rand(57, 57, dtype=torch.float64)
-    for sigma, m, pitch in [(np.array([0.7, 1.0, 1.04]), 9, 1.0), (np.array([0.98, 1.03]), 5, 0.5)]:
-        taps, weights, block = anchors._edge_indices(sigma, m, 7, 8, "cpu", pitch)
+    for side, sigma, m, padded, s, pitch in [(57, np.array([0.7, 1.0, 1.04]), 9, 7, 8, 1.0),
+                                             (57, np.array([0.98, 1.03]), 5, 7, 8, 0.5), (3, np.array([1.0, 1.02]), 1, 1, 2, 1.0)]:
+        table = torch.rand(side, side, dtype=torch.float64)
+        taps, weights, block = anchors._edge_indices(sigma, m, padded, s, "cpu", pitch)
         sub = table[block, block]
-        if pitch == 1.0:
-            assert (taps == 0).sum() > 4 and (taps == sub.shape[0] - 1).sum() > 4
-        else:
-            assert block.start > 0 and block.stop < 57
+        assert (taps.diff(dim=1) == 1).all()
+        if pitch == 0.5:
+            assert block.start > 0 and block.stop < side
+        # the reference: the cubic weights of each edge at its four clipped taps, by plain gathers
+        last = padded * s
+        e = np.arange(m + 1) - m // 2 - 0.5
+        x = np.clip((sigma[:, None] * e[None, :] * pitch + padded // 2 + 0.5) * s, 0.0, last)
+        lo = np.minimum(np.floor(x), last - 1)
+        t = torch.as_tensor(x - lo)
+        w4 = torch.stack([((-0.5 * t + 1.0) * t - 0.5) * t, (1.5 * t - 2.5) * t * t + 1.0,
+                          ((-1.5 * t + 2.0) * t + 0.5) * t, (0.5 * t - 0.5) * t * t], dim=1)
+        t4 = torch.as_tensor(np.clip(lo[:, None, :] + np.arange(-1, 3)[None, :, None], 0, last), dtype=torch.int64)
+        if side == 57 and pitch == 1.0:  # taps repeated at both ends: merged into the end entries
+            assert (t4 == 0).sum() > 4 and (t4 == last).sum() > 4
         for k in range(len(sigma)):
-            rows = sum(weights[k, d][:, None] * sub[taps[k, d]] for d in range(4))
-            ref = sum(weights[k, d][None, :] * rows[:, taps[k, d]] for d in range(4))
+            rows = sum(w4[k, d][:, None] * table[t4[k, d]] for d in range(4))
+            ref = sum(w4[k, d][None, :] * rows[:, t4[k, d]] for d in range(4))
             tap = anchors._tap_rows(taps[k], weights[k], sub.shape[0])
             got = torch.mm(tap @ sub, tap.t())
             assert torch.allclose(got, ref, rtol=0, atol=1e-13)
+        assert side == 57 or taps.shape[1] == 3
 
 
 def test_summed_area_table_is_the_two_cumulative_sums_bitwise():

@@ -111,8 +111,9 @@ def anchor_groups(wavelengths, residual: float, refractive_index: float, toleran
 
 
 def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch: float = 1.0):
-    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices and weights,
-    the indices counted from the start of the block (a slice) of the table that they read.
+    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices (distinct and
+    ascending per edge) and weights, the indices counted from the start of the block (a slice) of the table
+    that they read.
 
     ``pitch``: the window's pixel pitch in pixels of the anchor's (padded) window. The table is read between
     its entries by cubic convolution (Keys, a = −½; exact for cubics, so the sub-samples are integrated as a
@@ -125,7 +126,16 @@ def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch:
     t = x - lo
     weights = np.stack([((-0.5 * t + 1.0) * t - 0.5) * t, (1.5 * t - 2.5) * t * t + 1.0,
                         ((-1.5 * t + 2.0) * t + 0.5) * t, (0.5 * t - 0.5) * t * t], axis=1)
-    taps = np.clip(lo[:, None, :] + np.arange(-1, 3)[None, :, None], 0, last)
+    # the taps beyond the table repeat its ends: their weights are merged into the end entries, so that every
+    # pixel edge reads n_t distinct, ascending entries (a canonical sparse row: no duplicates to sum)
+    n_t = min(4, last + 1)
+    start = np.clip(lo - 1, 0, last - (n_t - 1))
+    merged = np.zeros((weights.shape[0], n_t, weights.shape[2]))
+    kk, pp = np.meshgrid(np.arange(weights.shape[0]), np.arange(weights.shape[2]), indexing="ij")
+    for d in range(4):
+        np.add.at(merged, (kk, (np.clip(lo + d - 1, 0, last) - start).astype(np.int64), pp), weights[:, d])
+    weights = merged
+    taps = start[:, None, :] + np.arange(n_t)[None, :, None]
     first = int(taps.min())  # the block of the table a window reads (a finer window reads only its middle)
     return (torch.as_tensor(taps - first, dtype=torch.int64, device=device),
             torch.as_tensor(weights, dtype=torch.float64, device=device), slice(first, int(taps.max()) + 1))
@@ -181,15 +191,15 @@ def _summed_area_(plane: torch.Tensor) -> torch.Tensor:
 
 
 def _tap_rows(taps: torch.Tensor, weights: torch.Tensor, width: int) -> torch.Tensor:
-    """The ``(4, P)`` cubic taps as a sparse ``(P, width)`` matrix (taps repeated at the table's ends summed):
-    one sparse product reads the table's rows once, where four gathers and weighted sums pass over them
-    eight times."""
-    p = taps.shape[-1]
-    rows = torch.arange(p, device=taps.device).expand(4, p)
+    """The ``(T, P)`` taps (distinct, ascending per edge: :func:`_edge_indices`) as a sparse ``(P, width)`` CSR
+    matrix: one sparse product reads the table's rows once, where four gathers and weighted sums pass over them
+    eight times. Built from the index tensors as they are (no coalescing, which reads a count back)."""
+    t, p = taps.shape
+    crow = torch.arange(0, t * p + 1, t, device=taps.device)
     with warnings.catch_warnings():  # "sparse CSR support is in beta"; products with a dense matrix are not
         warnings.simplefilter("ignore", UserWarning)
-        m = torch.sparse_coo_tensor(torch.stack([rows.reshape(-1), taps.reshape(-1)]), weights.reshape(-1), (p, width))
-        return m.coalesce().to_sparse_csr()
+        return torch.sparse_csr_tensor(crow, taps.t().reshape(-1), weights.t().reshape(-1), (p, width),
+                                       check_invariants=False)
 
 
 def _scaled_loop(sweep: PSFSweep, groups, taps: list, coef: torch.Tensor, accs: list, norms: list, side: int, bar) -> None:
