@@ -48,19 +48,23 @@ def _radial_model(eye, centres, weights, radii: torch.Tensor) -> torch.Tensor:
     return w @ per_band
 
 
-def _steepening(free: torch.Tensor, rho: torch.Tensor, seam: float, fraction: torch.Tensor) -> torch.Tensor:
+def _steepening(free: torch.Tensor, rho: torch.Tensor, seam: float, fraction: torch.Tensor,
+                weight: torch.Tensor) -> torch.Tensor:
     """Per channel, the exponent ``α ≥ 0`` for which ``Σ free · (ρ/seam)^−α`` (``ρ ≥ seam``) is ``fraction``
     of ``Σ free``: 0 where ``fraction ≥ 1``, NaN where even a tail ending at the seam carries more.
-    Solved by bisection on the ring sums (128 log-spaced bins of ``ρ`` beyond the seam)."""
+    Solved by bisection on the ring sums (128 log-spaced bins of ``ρ`` beyond the seam); ``weight``: how many
+    pixels of the plane each sample stands for (a quadrant's, mirrored)."""
     out = torch.zeros(free.shape[0], dtype=torch.float64)
     r = (rho / seam).clamp_min(1.0).reshape(-1)
+    wt = weight.reshape(-1)
     bins = torch.bucketize(r.log(), torch.linspace(0.0, float(r.max().log()) + 1e-9, 129, dtype=torch.float64)[1:-1])
-    centre = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, r) / torch.bincount(bins, minlength=128).clamp_min(1)
+    count = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, wt)
+    centre = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, r * wt) / count.clamp_min(1)
     centre[0] = 1.0  # the fade ring and the seam: never steepened
     for c in range(free.shape[0]):
         if not fraction[c] < 1:
             continue
-        rings = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, free[c].reshape(-1))
+        rings = torch.zeros(128, dtype=torch.float64).index_add_(0, bins, free[c].reshape(-1) * wt)
         goal = float(fraction[c]) * float(rings.sum())
         if float(rings[0]) >= goal:
             out[c] = float("nan")
@@ -71,6 +75,20 @@ def _steepening(free: torch.Tensor, rho: torch.Tensor, seam: float, fraction: to
             lo, hi = (mid, hi) if float((rings * centre ** -mid).sum()) > goal else (lo, mid)
         out[c] = hi
     return out
+
+
+def _mirror(quadrant: torch.Tensor, size: int) -> torch.Tensor:
+    """The odd ``size × size`` plane whose samples at offsets ``(±i, ±j)`` from the centre are ``quadrant[i, j]``.
+
+    Shape:
+        ``(..., size // 2 + 1, size // 2 + 1)`` → ``(..., size, size)``.
+    """
+    c = size // 2
+    full = quadrant.new_empty(*quadrant.shape[:-2], size, size)
+    full[..., c:, c:] = quadrant
+    full[..., c:, :c] = quadrant[..., :, 1:].flip(-1)
+    full[..., :c, :] = full[..., c + 1 :, :].flip(-2)
+    return full
 
 
 def extend_psf(psf, eye, size: int):
@@ -103,11 +121,18 @@ def extend_psf(psf, eye, size: int):
     if size <= m:
         return psf
     pitch = psf.out.spacing
-    kernels = torch.cat([psf.kernels, psf.luminance], dim=0)  # (5, M, M): L, M, S, rod, V
-    dtype, device = kernels.dtype, kernels.device
+    kernels = torch.cat([psf.kernels, psf.luminance], dim=0).cpu().double()  # (5, M, M): L, M, S, rod, V
+    dtype, device = psf.kernels.dtype, psf.kernels.device
 
-    coords = (torch.arange(size, dtype=torch.float64) - size // 2) * pitch
-    rho = torch.sqrt(coords[:, None] ** 2 + coords[None, :] ** 2)
+    # every term but the computed kernel is radial: formed on one quadrant (offsets 0 … size // 2), each sample
+    # standing for the 1, 2 or 4 pixels it mirrors to, and mirrored once at the end (full-size float64 planes,
+    # several per channel, were most of an uncached frame's time)
+    c = size // 2
+    off = torch.arange(c + 1, dtype=torch.float64) * pitch
+    rho = torch.sqrt(off[:, None] ** 2 + off[None, :] ** 2)
+    twice = torch.full((c + 1,), 2.0, dtype=torch.float64)
+    twice[0] = 1.0
+    weight = twice[:, None] * twice[None, :]
     # the model is smooth (ring-averaged): sampled at log-spaced radii, interpolated in log–log
     radii = torch.logspace(math.log10(pitch / 4), math.log10(float(rho.max()) * 1.001), _RADII, dtype=torch.float64)
     centres, weights = _bands(psf.wavelengths, psf.weights)
@@ -117,32 +142,35 @@ def extend_psf(psf, eye, size: int):
     model = torch.stack([torch.from_numpy(np.exp(np.interp(log_r, np.log(radii.numpy()), np.log(p.clamp_min(1e-300).numpy()))))
                          for p in prof])
     # a disc, not a square, faded out over its outer _TAPER of radius: no edge shows at any contrast
-    edge = (size // 2) * pitch
+    edge = c * pitch
     fade = ((edge - rho) / (_TAPER * edge)).clamp(0.0, 1.0)
-    model = model * (0.5 - 0.5 * torch.cos(math.pi * fade)) * pitch * pitch  # (5, size, size): fraction per pixel
+    model = model * (0.5 - 0.5 * torch.cos(math.pi * fade)) * pitch * pitch  # (5, q, q): fraction per pixel
 
-    # computed kernel inside the window's inscribed circle, cross-faded into the tail over its outer ring
-    lo, hi = size // 2 - m // 2, size // 2 + m // 2 + 1
-    seam = (m // 2) * pitch
+    # computed kernel inside the window's inscribed circle (radial, so zero outside its square), cross-faded
+    # into the tail over its outer ring
+    h = m // 2
+    seam = h * pitch
     band = max(2, m // 16) * pitch
-    keep = torch.zeros(size, size, dtype=torch.float64)
-    keep[lo:hi, lo:hi] = (0.5 - 0.5 * torch.cos(math.pi * ((seam - rho[lo:hi, lo:hi]) / band).clamp(0.0, 1.0)))
+    keep = 0.5 - 0.5 * torch.cos(math.pi * ((seam - rho) / band).clamp(0.0, 1.0))
     ring = (keep > 0) & (keep < 1)
-    big = torch.zeros(kernels.shape[0], size, size, dtype=torch.float64)
-    big[:, lo:hi, lo:hi] = kernels.cpu().double()
+    keep_m = _mirror(keep[: h + 1, : h + 1], m)
+    ring_m = (keep_m > 0) & (keep_m < 1)
     # c: the tail meets the computed kernel's mean over the fade ring, but adds no light: the kept
     # kernel plus the tail never exceeds what the window held plus what it reported outside
     outside = torch.cat([psf.outside.cpu().double(), (1.0 - psf.luminance.double().sum()).reshape(1).cpu()]).clamp_min(0.0)
-    match = big[:, ring].sum(-1) / model[:, ring].sum(-1).clamp_min(1e-300)
-    dropped = (big * (1 - keep)).sum((-2, -1))
+    match = kernels[:, ring_m].sum(-1) / (model * weight)[:, ring].sum(-1).clamp_min(1e-300)
+    dropped = (kernels * (1 - keep_m)).sum((-2, -1))
     free = model * (1 - keep)
-    budget = (dropped + outside) / free.sum((-2, -1)).clamp_min(1e-300)
-    steep = _steepening(free, rho, seam, budget / match.clamp_min(1e-300))
+    budget = (dropped + outside) / (free * weight).sum((-2, -1)).clamp_min(1e-300)
+    steep = _steepening(free, rho, seam, budget / match.clamp_min(1e-300), weight)
     scale = torch.where(steep.isfinite(), match, torch.minimum(match, budget))
     tail = scale[:, None, None] * free * (rho / seam).clamp_min(1.0)[None] ** -steep.nan_to_num(0.0)[:, None, None]
-    tail = tail * ((dropped + outside) / tail.sum((-2, -1)).clamp_min(1e-300)).clamp(max=1.0)[:, None, None]
-    out = (big * keep + tail).to(dtype).to(device)
-    held = tail.sum((-2, -1)) - dropped
+    tail = tail * ((dropped + outside) / (tail * weight).sum((-2, -1)).clamp_min(1e-300)).clamp(max=1.0)[:, None, None]
+    out = _mirror(tail.to(dtype), size)
+    lo, hi = c - h, c + h + 1  # the computed kernel's square: its sum with the tail in float64, then cast
+    out[:, lo:hi, lo:hi] = (kernels * keep_m + _mirror(tail[:, : h + 1, : h + 1], m)).to(dtype)
+    out = out.to(device)
+    held = (tail * weight).sum((-2, -1)) - dropped
     info = dict(psf.info, tail=dict(size=size, computed=m, scale=[float(s) for s in scale], held=[float(h) for h in held]))
     return dataclasses.replace(
         psf,
