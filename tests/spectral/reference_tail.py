@@ -37,29 +37,7 @@ def _steepening_full(free: torch.Tensor, rho: torch.Tensor, seam: float, fractio
 
 
 def extend_psf_full(psf, eye, size: int):
-    """``psf`` on a ``size × size`` window of the same pitch, its tail from the ensemble-mean model.
-
-    The computed ``M × M`` kernels are kept inside their inscribed circle and cross-faded (raised
-    cosine over its outer ``M/16`` pixels) into ``c · K̄_c(ρ) · (ρ/ρ_s)^−α · Δ²`` (``K̄_c`` the
-    channel-weighted mean profile, Δ the pixel pitch, ρ_s the seam's radius, the power 1 inside it), ``c``
-    matching the computed kernel over the fade ring, so the ring mean is continuous across the seam.
-    The kernel gains no light (its sum stays at most what the window held plus ``outside``): where the
-    model's far field would carry more than that, it falls faster beyond the seam (``α > 0``, the
-    smallest that fits) instead of being lowered as a whole, which would show as a dark step around
-    every bright source. Only where even ``α → ∞`` cannot fit is ``c`` lowered. The tail is a disc of
-    radius ``(size // 2)·Δ`` that fades to zero (raised cosine) over its outer 30 %, so no edge
-    shows however bright the source. ``outside`` changes by what the kernel gains, so every
-    kernel's sum plus its ``outside`` is still 1. ``size ≤ M``
-    returns ``psf`` unchanged.
-
-    Args:
-        psf: a :class:`~torchglare.spectral.SpectralPSF`.
-        eye: the :class:`~torchglare.eye.Eye` it was computed for (pupil, particles).
-        size: odd side of the extended window, pixels.
-
-    Shape:
-        ``psf.lms (3, M, M)``, ``rod (1, M, M)`` → ``(3, size, size)``, ``(1, size, size)``.
-    """
+    """``extend_psf`` as it was: every term on the whole ``size × size`` plane."""
     if not (isinstance(size, int) and size > 0 and size % 2 == 1):
         raise ValueError(f"size must be a positive odd number of pixels, got {size!r}")
     m = psf.out.size
