@@ -34,6 +34,7 @@ def _planes(f: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Te
 
 
 def _intensity(u: torch.Tensor, out: torch.Tensor | None) -> torch.Tensor:
+    """``|u|²``, into ``out`` when given."""
     if out is None:
         return u.real.square().add_(u.imag.square())
     return torch.mul(u.real, u.real, out=out).addcmul_(u.imag, u.imag)
@@ -56,6 +57,15 @@ def _row_blocks(grid: Grid, width: int, k: int):
         yield i0, i1, parts
 
 
+def _factor_rows(grid: Grid, fn, width: int, k: int, device):
+    """``(plane rows, their factor rows)`` block by block: each block of offsets evaluated once, for the rows
+    below the axis and (flipped) above it."""
+    for i0, i1, parts in _row_blocks(grid, width, k):
+        f = grid.radial_rows(fn, i0, i1, device)
+        for rows, sel, flip in parts:
+            yield rows, (f[..., sel, :].flip(-2) if flip else f[..., sel, :])
+
+
 def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scale: torch.Tensor, *,
                              offset: float = 0.0, dtype: torch.dtype = torch.complex64, out_buffer: torch.Tensor | None = None,
                              work: dict | None = None) -> torch.Tensor:
@@ -71,7 +81,7 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
     Shape:
         ``mask``: ``(N, N)`` real or complex on ``grid``; output ``(K, M, M)`` real, ``M = out.size``.
     """
-    n, m, c, dev = grid.size, out.size, grid.centre, mask.device
+    n, m, dev = grid.size, out.size, mask.device
     k = scale.shape[0]
     rdt = real_dtype(dtype)
     step = out.spacing * grid.spacing / scale
@@ -80,13 +90,10 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
         cs = centred_dft_matrix(n, m, step, dtype, dev)  # (K, 2T, N)
         cs_t = cs.transpose(-1, -2)
         re, im = (_buffer(work, name, (k, n, cs.shape[-2]), rdt, dev) for name in ("re", "im"))
-        for i0, i1, parts in _row_blocks(grid, n, k):
-            f = grid.radial_rows(fn, i0, i1, dev)
-            for rows, sel, flip in parts:
-                fr = f[..., sel, :].flip(-2) if flip else f[..., sel, :]
-                zr, zi = _planes(fr, mask[rows])
-                re[:, rows] = zr @ cs_t
-                im[:, rows] = zi @ cs_t
+        for rows, fr in _factor_rows(grid, fn, n, k, dev):
+            zr, zi = _planes(fr, mask[rows])
+            re[:, rows] = zr @ cs_t
+            im[:, rows] = zi @ cs_t
         u = _unfold(torch.complex(cs @ re, cs @ im), m)  # (K, q_y, [A_x; B_x])
         return _intensity(_unfold(u.transpose(-1, -2), m).transpose(-1, -2), out_buffer)
     start = (offset - out.centre * out.spacing) * grid.spacing / scale
@@ -94,19 +101,13 @@ def factor_product_intensity(mask: torch.Tensor, grid: Grid, fn, out: Grid, scal
     if algorithm == "matmul":
         e = zoom_dft_matrix(n, m, step, start, dtype, dev)  # (K, m, N)
         e_t = e.transpose(-1, -2)
-        for i0, i1, parts in _row_blocks(grid, n, k):
-            f = grid.radial_rows(fn, i0, i1, dev)
-            for rows, sel, flip in parts:
-                fr = f[..., sel, :].flip(-2) if flip else f[..., sel, :]
-                along[:, rows] = (fr * mask[rows]) @ e_t
+        for rows, fr in _factor_rows(grid, fn, n, k, dev):
+            along[:, rows] = (fr * mask[rows]) @ e_t
         return _intensity(e @ along, out_buffer)
     chirps = bluestein_chirps(n, m, step[:, None, None], start[:, None, None], dtype, dev)  # both axes: same frequencies
     width = chirps[3]
-    for i0, i1, parts in _row_blocks(grid, width, k):
-        f = grid.radial_rows(fn, i0, i1, dev)
-        for rows, sel, flip in parts:
-            fr = f[..., sel, :].flip(-2) if flip else f[..., sel, :]
-            along[:, rows] = bluestein(fr * mask[rows], chirps)
+    for rows, fr in _factor_rows(grid, fn, width, k, dev):
+        along[:, rows] = bluestein(fr * mask[rows], chirps)
     intensity = torch.empty(k, m, m, dtype=rdt, device=dev) if out_buffer is None else out_buffer
     cols = max(1, _BLOCK_ELEMENTS // max(1, k * width))
     for j0 in range(0, m, cols):
