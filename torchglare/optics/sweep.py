@@ -3,8 +3,10 @@
 :func:`~torchglare.optics.psf` checks its arguments, searches the aperture's support and checks
 the sampling on every call; each of those reads a device value (a host synchronisation on a GPU).
 :class:`PSFSweep` does them once, for all wavelengths, in ``__init__``; each call then only queues
-device work: the pupil factor of its wavelengths (from a :class:`PupilFactorCache` when given), the
-product with the aperture (cast to complex once), the zoom DFT and the binning.
+device work: the pupil factor of its wavelengths evaluated a block of rows at a time, multiplied into
+the aperture's rows and transformed at once (:mod:`~torchglare.optics.factor_product`: no plane of the
+factor or of the product), or, with a :class:`PupilFactorCache` or an aperture that needs gradients, the
+factor's map times the aperture (cast to complex once) and the zoom DFT; then the binning.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ class PSFSweep:
         self.mask, self._field = aperture, None
         self.grid = grid
         self.lam = lam.to(device)  # one host-to-device copy for all wavelengths
-        self.work: dict = {}  # buffers reused from chunk to chunk (quadrant, factor, product)
+        self.work: dict = {}  # buffers reused from chunk to chunk (transformed rows; or quadrant, factor, product)
         factor = ochoa_pupil_factor if method == "ochoa" else fresnel_pupil_factor
         cancels = None if method == "ochoa" else fresnel_cancels(grid, self.f, self.extra)
         self.build = functools.partial(factor, cancels=cancels)
