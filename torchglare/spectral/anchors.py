@@ -111,8 +111,8 @@ def anchor_groups(wavelengths, residual: float, refractive_index: float, toleran
 
 
 def _edge_indices(sigma: np.ndarray, m: int, padded: int, s: int, device, pitch: float = 1.0):
-    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, 4, M+1)`` indices (distinct and
-    ascending per edge) and weights, the indices counted from the start of the block (a slice) of the table
+    """Summed-area-table taps of each wavelength's scaled pixel edges: ``(K, T, M+1)`` indices (distinct and
+    ascending per edge; ``T = 4``, fewer only for a table shorter than four entries) and weights, the indices counted from the start of the block (a slice) of the table
     that they read.
 
     ``pitch``: the window's pixel pitch in pixels of the anchor's (padded) window. The table is read between
