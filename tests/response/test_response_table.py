@@ -157,8 +157,10 @@ def test_one_pass_srgb_is_kornias_curve_on_its_linear_values():
     lms, rod = rgb_to_stimulus(_frame(batch=1))
     linear = glare_response(lms, rod, ref_white=300.0, encoding="linear")
     srgb = glare_response(lms, rod, ref_white=300.0, encoding="srgb")
-    # the same float32 operations; an element's pow may take the vector or the scalar kernel: an ulp apart
-    torch.testing.assert_close(srgb, kornia.color.linear_rgb_to_rgb(linear), rtol=3e-7, atol=1e-7)
+    # the curve by its chord table: within 1e-6·max(1, x^(1/2.4)) of kornia's (torchglare.response.srgb_table)
+    ref = kornia.color.linear_rgb_to_rgb(linear.double())
+    bound = 1e-6 * torch.maximum(torch.ones_like(ref), linear.double().abs() ** (1 / 2.4))
+    assert ((srgb.double() - ref).abs() <= bound).all()
     assert not torch.equal(srgb, linear)
 
 

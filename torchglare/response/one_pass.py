@@ -14,8 +14,8 @@ over the block while it is in cache:
 3. Eq. 17 and 18 as one ``addmm`` written into the output:
    ``rgb = [M/Δ | M·1/Δ] · (B_L, B_M, B_S, B_rod) − M·1·B(r_B)/Δ`` with ``Δ = B(r_W) − B(r_B)``
    (the rod term and the black's level enter every cone channel, so they meet M's row sums);
-4. for ``encoding="srgb"``, the sRGB curve on the block, as :func:`kornia.color.linear_rgb_to_rgb`
-   computes it.
+4. for ``encoding="srgb"``, the sRGB curve on the block by its chord table
+   (:mod:`~torchglare.response.srgb_table`, within 10⁻⁶·max(1, x^(1/2.4)) of the curve).
 
 The reference levels ``B(r_B)``, ``B(r_W)`` are taken in float64 by the exact function. The result
 is the exact path's to the tables' bound and float32 rounding: at most ``(Σⱼ|M_ij|·7e-5 + 2e-5)/Δ``
@@ -32,6 +32,7 @@ import torch
 
 from .brightness import BRIGHTNESS_FITS, _CHUNK, _table_applies, _value_of_ratio
 from .brightness_table import _SHIFT, TABLE_BITS, joint_chord_table
+from .srgb_table import table_srgb_
 
 __all__ = ["BLOCK_PIXELS", "one_pass_response"]
 
@@ -45,7 +46,6 @@ Python threads (each of a block's dozen short passes hands the interpreter lock 
 with larger blocks whose passes are spread over torch's threads (each pass waits for a descheduled
 thread); the exact path took 130–180 ms."""
 
-_SRGB_THRESHOLD = 0.0031308  # kornia.color.linear_rgb_to_rgb's
 _LOWEST = -torch.finfo(torch.float32).max
 
 
@@ -126,7 +126,7 @@ def one_pass_response(lms: torch.Tensor, rod: torch.Tensor, matrix: torch.Tensor
         for x, y in zip(inputs, rgb.split(step, -1)):
             torch.addmm(bias, weights, sweep.levels(space.take(y.shape[-1]), *x), out=y)
             if encoding == "srgb":
-                _srgb_(y)
+                table_srgb_(y, space.index, space.gathered)
     return out
 
 
@@ -205,8 +205,3 @@ def _affine_into(out: torch.Tensor, x: torch.Tensor, scale: torch.Tensor, offset
         return torch.mul(x, scale, out=out)
     return torch.addcmul(offset, x, scale, out=out)
 
-
-def _srgb_(x: torch.Tensor) -> torch.Tensor:
-    """:func:`kornia.color.linear_rgb_to_rgb` written into ``x`` (the same operations, the same float32 values)."""
-    curve = x.clamp(min=_SRGB_THRESHOLD).pow_(1 / 2.4).mul_(1.055).sub_(0.055)
-    return torch.where(x > _SRGB_THRESHOLD, curve, 12.92 * x, out=x)
