@@ -4,7 +4,8 @@ Part 1. For a clear pupil of radius a = 1 and 3 mm on N = 2048 samples over W = 
 the grid, so the support crop saves nothing), a 129 px window at 0.25 µm, 360 nm, Ochoa + CZT,
 float32 aperture (complex64), the time per call of
 
-* ``psf, factor_cache=False``: the functional form building its pupil factor on every call;
+* ``psf, factor_cache=False``: the functional form evaluating its pupil factor on every call, a block of
+  rows at a time into the transform (no factor plane: :mod:`~torchglare.optics.factor_product`);
 * ``psf, cached``: the functional form with the pupil factor in a :class:`~torchglare.optics.PupilFactorCache`
   (the default), a second call with the same grid and wavelength;
 * ``PSF module``: :class:`~torchglare.optics.PSF`, its factor built in ``__init__``;

@@ -109,3 +109,29 @@ def test_sweep_equals_psf_per_chunk(method, supersample):
     torch.testing.assert_close(got, ref, rtol=1e-10, atol=1e-14 * float(ref.max()))
     with pytest.raises(ParameterError, match="wavelength range"):
         sweep(2, 9)
+
+
+@pytest.mark.parametrize("method", ["ochoa", "fresnel"])
+def test_uncached_psf_forms_no_factor_plane_and_equals_the_map_path(method, monkeypatch):
+    """factor_cache=False: a single aperture without gradient takes the row-block product (no N² factor
+    map); one with a gradient, a batch of apertures or another distance still forms the map — all equal."""
+    import torchglare.optics.sweep as sweep
+
+    calls = []
+    product = sweep.factor_product_intensity
+    monkeypatch.setattr(sweep, "factor_product_intensity", lambda *a, **k: calls.append(1) or product(*a, **k))
+    ap = _ap()
+    lam = torch.tensor([450e-9, 600e-9], dtype=torch.float64)
+    cached = optics.psf(ap, G, OUT, wavelength=lam, method=method, supersample=2, factor_cache=PupilFactorCache())
+    rows = optics.psf(ap, G, OUT, wavelength=lam, method=method, supersample=2, factor_cache=False)
+    one = optics.psf(ap, G, OUT, wavelength=600e-9, method=method, supersample=2, factor_cache=False)
+    # Fresnel's factor at the focal length is a constant (the lens cancels its phase): no rows to form
+    expected = 2 if method == "ochoa" else 0
+    assert len(calls) == expected and rows.shape == (2, 17, 17) and one.shape == (17, 17)
+    torch.testing.assert_close(rows, cached, rtol=1e-12, atol=1e-14 * float(cached.max()))
+    torch.testing.assert_close(one, rows[1], rtol=1e-12, atol=0)
+    grad = optics.psf(ap.clone().requires_grad_(), G, OUT, wavelength=lam, method=method, supersample=2, factor_cache=False)
+    batch = optics.psf(torch.stack([ap, ap]), G, OUT, wavelength=lam, method=method, supersample=2, factor_cache=False)
+    assert len(calls) == expected and grad.requires_grad  # the map path
+    torch.testing.assert_close(grad.detach(), cached, rtol=1e-12, atol=1e-14 * float(cached.max()))
+    torch.testing.assert_close(batch[:, 0], cached, rtol=1e-12, atol=1e-14 * float(cached.max()))

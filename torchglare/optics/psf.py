@@ -87,7 +87,11 @@ def psf(
         algorithm, fft_size, check_sampling, crop: see :func:`propagate`.
         factor_cache: see :func:`propagate`: by default the pupil factor is kept in the shared,
             bounded :data:`~torchglare.optics.pupil_factors`, so a second call with the same grid,
-            wavelengths and eye costs what :class:`PSF` costs; ``False`` turns that off.
+            wavelengths and eye costs what :class:`PSF` costs; ``False`` turns that off. Then a single
+            ``(N, N)`` aperture without gradient through Ochoa or Fresnel by ``czt`` (the eye at the focal
+            length, ``algorithm="auto"``) never forms the factor as a plane: it is evaluated a block of rows
+            at a time and transformed at once (:mod:`~torchglare.optics.factor_product`, as
+            :class:`~torchglare.optics.sweep.PSFSweep` does).
 
     Returns:
         A real tensor (float32 for float32/complex64 apertures, float64 otherwise).
@@ -103,11 +107,33 @@ def psf(
         >>> I.shape
         torch.Size([65, 65])
     """
+    if factor_cache is False and _by_rows(aperture, grid, wavelength, method, transform, distance, focal_length, algorithm):
+        from .sweep import PSFSweep  # which imports this module
+
+        one = not isinstance(wavelength, torch.Tensor) or wavelength.ndim == 0
+        wl = [float(wavelength)] if one else wavelength.detach().cpu().tolist()
+        sweep = PSFSweep(aperture, grid, out, wl, focal_length=focal_length, refractive_index=refractive_index,
+                         method=method, transform=transform, lens=lens, supersample=supersample,
+                         check_sampling=check_sampling, crop=crop)
+        got = sweep(0, len(wl))
+        return got[0] if one else got
     s, settings = _propagation_settings(arguments(psf, locals(), inputs=("aperture",)))
     if isinstance(grid, Grid):
         _check_field(aperture, grid, "aperture")
     u = propagate(aperture, **settings)
     return _bin(u.real.square() + u.imag.square(), out.size, s)
+
+
+def _by_rows(aperture, grid, wavelength, method, transform, distance, focal_length, algorithm) -> bool:
+    """Whether :func:`psf` without a factor cache takes the row-block product (its docstring)."""
+    if not (isinstance(aperture, torch.Tensor) and isinstance(grid, Grid) and aperture.ndim == 2):
+        return False
+    if aperture.requires_grad and torch.is_grad_enabled():
+        return False
+    if isinstance(wavelength, torch.Tensor) and (wavelength.ndim > 1 or wavelength.requires_grad):
+        return False
+    return (method in ("ochoa", "fresnel") and transform == "czt" and algorithm == "auto"
+            and (distance is None or distance == focal_length))
 
 
 class PSF(nn.Module):
