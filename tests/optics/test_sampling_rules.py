@@ -52,6 +52,25 @@ def test_bank_and_kernel_sampling_agree_with_the_rules():
     assert kgrid.spacing <= 1e-6 * (1 + 1e-12) and kgrid.width >= 2 * 1e-3 * 1.02
 
 
+def test_kernel_sampling_says_when_it_caps_the_band_limited_rule():
+    import warnings
+
+    from torchglare.errors import SamplingWarning
+
+    eye = Eye(3e-3, particles=None)
+    coarse = optics.Grid(21, 21 * 30e-6)  # 30 µm pixels: the rule asks for more than 16² sub-samples
+    need = optics.band_limited_supersample(30e-6, 3e-3, 380e-9 / eye.refractive_index, eye.focal_length)
+    assert need > 16
+    with pytest.warns(SamplingWarning, match=f"need {need}² sub-samples.*capped at max_supersample = 16"):
+        _, s = spectral.kernel_sampling(eye, coarse, 380e-9)
+    assert s == 16
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert spectral.kernel_sampling(eye, coarse, 380e-9, supersample=need)[1] == need  # asked for: no warning
+        assert spectral.kernel_sampling(eye, coarse, 380e-9, max_supersample=need)[1] == need
+        spectral.kernel_sampling(eye, optics.Grid(21, 42e-6 * 21 / 21), 380e-9)  # within the cap: silent
+
+
 def test_rs_kernel_sampling_refuses_a_cap_it_cannot_take():
     from torchglare.errors import ParameterError
 

@@ -8,13 +8,14 @@ falls outside the window.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ..colorimetry import lms_to_rgb_matrix
-from ..errors import ParameterError
+from ..errors import ParameterError, SamplingWarning
 from ..eye import Eye
 from ..optics.grid import Grid
 from ..optics.power import retinal_power
@@ -43,7 +44,9 @@ def kernel_sampling(eye: Eye, out: Grid, shortest_wavelength: float, *, method: 
     * the grid covers the pupil diameter + 2 %, at most ``max_pupil_size`` samples (``rs`` cannot be
       capped: :class:`~torchglare.errors.ParameterError`);
     * ``supersample`` (default): enough to integrate the band-limited irradiance exactly
-      (:func:`~torchglare.optics.band_limited_supersample`), at most ``max_supersample``.
+      (:func:`~torchglare.optics.band_limited_supersample`), at most ``max_supersample``; where that
+      caps the rule, a :class:`~torchglare.errors.SamplingWarning` says so (the pixels are then
+      integrated from fewer sub-samples than the pattern's band needs).
 
     Returns:
         ``(grid, supersample)``.
@@ -59,7 +62,13 @@ def kernel_sampling(eye: Eye, out: Grid, shortest_wavelength: float, *, method: 
         size = max_pupil_size
     grid = Grid(size, max(size * dx, 2 * a * 1.02))
     if supersample is None:
-        supersample = min(max_supersample, band_limited_supersample(out.spacing, a, lam_m, f))
+        need = band_limited_supersample(out.spacing, a, lam_m, f)
+        if need > max_supersample:
+            warnings.warn(f"the {out.spacing * 1e6:.3g} µm pixels need {need}² sub-samples to integrate the "
+                          f"irradiance's band exactly; capped at max_supersample = {max_supersample} (pass "
+                          f"supersample={need}, or a finer pitch, for the exact pixel integral)", SamplingWarning,
+                          stacklevel=2)
+        supersample = min(max_supersample, need)
     return grid, supersample
 
 
