@@ -4,7 +4,8 @@ The goal's case: a clear pupil of radius a = 1 and 3 mm on N = 2048 samples over
 M = 129 samples at 0.25 µm, 360 nm, n = 1.4, f = d = 20 mm. In ONE run per radius, each row timed
 after one warm-up call (median and min of ``--repeats`` calls):
 
-* ``psf cold``: ``optics.psf(..., factor_cache=False)``: the pupil factor built on every call;
+* ``psf cold``: ``optics.psf(..., factor_cache=False)``: the pupil factor evaluated on every call (a block of
+  rows at a time into the transform, no factor plane);
 * ``psf warm``: ``optics.psf`` with its :class:`~torchglare.optics.PupilFactorCache` filled (the
   default behaviour from the second call on; the first axis by blocks of rows, ``optics/decimated_dft.py``);
 * ``psf warm, dense matrix``: the same with ``algorithm="matmul"`` (the exact dense ``[cos; sin]`` matrix);

@@ -36,3 +36,15 @@ def test_auto_white_is_exact_on_small_frames_and_close_on_large_ones():
     mask = (big > 20.0).float()
     whole, sampled = _whole_white(big, mask, 0.01), Glare.auto_white(big, mask, 0.01)
     assert sampled != whole and abs(sampled / whole - 1) < 0.01
+
+
+def test_auto_white_selects_the_background_of_a_batch_exactly():
+    """The sources are ranked below every pixel, not gathered out: the same value as the background's own
+    selection, also for a batch, many sources, ties at the sources' level and a frame of sources only."""
+    g = torch.Generator().manual_seed(1)
+    y = torch.exp(2 * torch.randn(2, 1, 90, 70, generator=g))
+    mask = (y > 3.0).float()
+    y[0, 0, :5, :5] = float("-inf")  # background values below the sources' rank are still the background's
+    assert float(mask.mean()) > 0.2
+    assert Glare.auto_white(y, mask, 1e-3) == _whole_white(y, mask, 1e-3)
+    assert Glare.auto_white(y, torch.ones_like(y), 0.2) == 1.0  # no background: 5 × the adaptation

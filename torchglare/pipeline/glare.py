@@ -302,11 +302,15 @@ class Glare(nn.Module):
         The percentile is taken on :func:`~torchglare.pipeline.strided_sample.strided_sample`'s pixels
         (every pixel of frames up to 2¹⁹ pixels), by a selection in ``y``'s own dtype (exact)."""
         y, mask = strided_sample(y.detach()), strided_sample(mask.detach())
-        background = y[mask < 0.5].reshape(-1)
-        if background.numel() == 0:
+        background = mask < 0.5
+        n = int(background.sum())
+        if n == 0:
             return 5.0 * adaptation
-        k = max(1, int(round(0.99 * background.numel())))
-        p99 = float(background.kthvalue(k).values)
+        k = max(1, int(round(0.99 * n)))
+        # the sources set below every value: the background's k-th is the (sources + k)-th of the whole sample
+        # (the same value as selecting from the background's pixels, without gathering them from a strided view)
+        ranked = torch.where(background, y, float("-inf")).reshape(-1)
+        p99 = float(ranked.kthvalue(y.numel() - n + k).values)
         return max(5.0 * adaptation, p99)
 
     def _auto_black(self, stim: torch.Tensor, mask: torch.Tensor, adaptation: float, white: float) -> float:
