@@ -214,7 +214,7 @@ def run(quick: bool, rounds: int) -> tuple[list[dict], list[dict]]:
     rows, metas = [], []
     try:
         os.environ["TORCHGLARE_CACHE"] = str(tmp / "warmup")
-        Glare(FOV, max_wavelengths=3, max_pupil_size=128, progress=False)(frame(135, 240))
+        Glare(FOV, max_wavelengths=3, max_pupil_size=256, progress=False)(frame(135, 240))
         gc.freeze()
         for name, img, fov, kwargs in scenes(quick):
             os.environ["TORCHGLARE_CACHE"] = str(tmp / name.split()[0])

@@ -37,7 +37,7 @@ def test_a_glare_call_does_not_import_sympy(tmp_path):
         "import math, sys, torch\n"
         "from torchglare import Glare\n"
         "im = torch.full((1, 3, 45, 80), 0.5); im[..., 20, 30] = 1e4\n"
-        "Glare(math.radians(60), max_wavelengths=3, max_pupil_size=128, progress=False)(im)\n"
+        "Glare(math.radians(60), max_wavelengths=3, max_pupil_size=640, progress=False)(im)\n"
         "print('sympy' in sys.modules)\n"
     )
     env = dict(os.environ, TORCHGLARE_CACHE=str(tmp_path))

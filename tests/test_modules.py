@@ -177,7 +177,7 @@ class TestGlareModule(ModuleTester):
         from torchglare.eye import Eye
 
         return dict(field_of_view=math.radians(20), eye=Eye(1.5e-3, particles=None), ref_white=80.0,
-                    clamp=False, max_wavelengths=3, max_window=9, max_pupil_size=256, cache=self.cache_dir, progress=False)
+                    clamp=False, max_wavelengths=3, max_window=9, max_pupil_size=576, cache=self.cache_dir, progress=False)
 
     def module(self, dtype):
         return pipeline.Glare(**self.settings())

@@ -206,6 +206,9 @@ def test_choose_split():
     steep = ff.choose_split(3839, 1080, 1920, smooth_from=65, slope=6.0)
     assert steep.radius / steep.factor > split.radius / split.factor
     assert ff.tail_slope(_kernel(201, p=3.0), 30) == pytest.approx(3.0, abs=0.15)
+    # a kernel that ends where its tail would start (cropped to a tiny image): no slope, no split
+    assert ff.tail_slope(_kernel(5, p=3.0), 2) == 0.0 and ff.tail_slope(_kernel(5, p=3.0), 5) == 0.0
+    assert ff.tail_slope(_kernel(9, p=3.0), 3) > 0.0  # one step of it left: measured
 
 
 def test_kernel_cache_by_identity_and_version():

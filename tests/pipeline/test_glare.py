@@ -53,6 +53,26 @@ def test_energy_is_conserved_minus_outside():
     assert torch.allclose(conv.sum(dim=(-2, -1))[0], expected, rtol=1e-9)
 
 
+@pytest.mark.parametrize("h, w, at", [(2, 3, (0, 0)), (1, 2, (0, 1)), (3, 1, (1, 0)), (5, 4, (2, 2))])
+def test_tiny_images_glare_with_a_kernel_cropped_to_them(h, w, at):
+    """A frame of a few pixels crops the continued kernel below the computed window (it was a crash in the
+    far field's slope of a tail that the crop had cut away): the light spreads, none is gained, shape kept."""
+    img = _scene(h, w, source=1e5, background=0.1, at=at, dtype=torch.float32)
+    g = Glare(math.radians(5), max_wavelengths=4, max_window=33, max_pupil_size=4096, ref_white=50.0, cache=False,
+              progress=False)
+    out, info = g.forward_info(img)
+    assert out.shape == img.shape and bool(torch.isfinite(out).all()) and info.source_pixels == 1
+    stim = info.stimulus[0].double()
+    lms, rod = rgb_to_stimulus(img.double())
+    before = torch.cat([lms, rod], 1)[0]
+    assert bool((stim.sum((-2, -1)) <= before.sum((-2, -1)) * (1 + 1e-5)).all())  # light lost off the image, never gained
+    others = torch.ones(h, w, dtype=torch.bool)
+    others[at] = False
+    neighbours = others & (torch.arange(h)[:, None] - at[0]).abs().le(1) & (torch.arange(w)[None] - at[1]).abs().le(1)
+    if neighbours.any():  # the source's light reached the pixels beside it
+        assert float(stim[1][neighbours].min()) > float(before[1][neighbours].max()) * 1.5
+
+
 def test_no_wrap_around_from_a_source_at_the_edge():
     psf = _small_psf(m=15)
     g = Glare(FOV, eye=EYE, ref_white=1.0, clamp=False)

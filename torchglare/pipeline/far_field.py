@@ -63,14 +63,17 @@ class Split:
 def tail_slope(kernels: torch.Tensor, start: int) -> float:
     """The steepest log–log slope ``p`` (``K ∝ ρ^(−p)``) of the kernels along their row through the
     centre, from ``start`` pixels out to half the kernel's radius (where the tail's own taper begins
-    to matter less than its fall-off), over the channels.
+    to matter less than its fall-off; at most to its edge), over the channels; 0 where the kernel ends
+    at ``start`` (a kernel cropped to a tiny image).
 
     Shape:
         ``kernels``: ``(*, C, M, M)``.
     """
     m = kernels.shape[-1]
     c = m // 2
-    end = max(start + 2, c // 2)
+    end = min(max(start + 2, c // 2), c)
+    if end <= start:  # the kernel ends where its tail would start: no slope to measure (nothing to split off)
+        return 0.0
     row = kernels[..., c, c + start : c + end + 1].detach().double().reshape(-1, end - start + 1).clamp_min(1e-300)
     r = torch.arange(start, end + 1, dtype=torch.float64)
     slope = -(row[:, 1:].log() - row[:, :-1].log()) / (r[1:].log() - r[:-1].log())

@@ -272,10 +272,20 @@ def plan_glare(
     grid = _pupil_grid(eye, window, lam_min_m, lo, flux, floor, visible_error, max_pupil_size, bounds, reasons)
     tail = None
     held = lam_min_m * eye.focal_length / grid.spacing / 2.2  # the half-width a (capped) grid's field of view holds
+    if held < 1.5 * p * (1 - 1e-9):
+        # not even a 3-pixel window fits (its edge 1.5 pixels out): its sub-samples would take in the field's
+        # periodic copies (the light counted many times over: kernels summing to 17-20 at 1.25 mm pixels on a
+        # 256² grid; 1.006 with the edge at 1.1 pixels)
+        need = pupil_grid_size(eye.pupil_radius, fov_spacing(lam_min_m, eye.focal_length, 3.0 * p, 1.1))
+        raise ParameterError(
+            f"max_pupil_size={max_pupil_size} is too small for {p * 1e6:.0f} µm retinal pixels: the pupil grid's "
+            f"field of view ({lam_min_m * eye.focal_length / grid.spacing * 1e6:.0f} µm) must hold a 3-pixel window "
+            f"2.2 times ({3.3 * p * 1e6:.0f} µm); raise max_pupil_size to at least {need}, or use smaller pixels "
+            f"(a narrower field of view or more of them)")
     if window > held * (1 + 1e-9):
         # a capped pupil grid's field of view is smaller than the window: its periodic copies would land in the
         # kernel (light gained). Compute what it holds; the tail (extend_psf) continues out to the planned window.
-        keep = max(1, math.floor(held / p))
+        keep = math.floor(held / p)  # ≥ 1 (checked above)
         tail, out = out, Grid(2 * keep + 1, (2 * keep + 1) * p)
         reasons["window"] = (f"the capped pupil grid's field of view holds ±{keep * p * 1e6:.0f} µm: computed on "
                              f"{out.size} pixels, the tail beyond out to the planned {tail.size}")
