@@ -33,6 +33,31 @@ def test_bad_parameters_name_themselves(kwargs, name):
         optics.psf(AP, GRID, **args)
 
 
+@pytest.mark.parametrize("offset", [float("nan"), float("inf"), True, "1e-6"])
+def test_offset_must_be_a_finite_shift(offset):
+    with pytest.raises(ValueError, match="offset must be a finite shift"):
+        optics.propagate(AP, GRID, wavelength=550e-9, distance=20e-3, out=OUT, focal_length=20e-3, offset=offset)
+    with pytest.raises(ValueError, match="offset must be a finite shift"):
+        optics.Propagation(GRID, OUT, wavelength=550e-9, distance=20e-3, focal_length=20e-3, offset=offset)
+
+
+@pytest.mark.parametrize("factor_cache", [True, False])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_non_finite_aperture_is_refused_not_returned_as_nan(bad, factor_cache):
+    ap = AP.clone()
+    ap[32, 30] = bad
+    with pytest.raises(ValueError, match="holds NaN or inf"):
+        optics.psf(ap, GRID, wavelength=550e-9, out=OUT, factor_cache=factor_cache)
+    with pytest.raises(ValueError, match="holds NaN or inf"):
+        optics.propagate(ap, GRID, wavelength=550e-9, distance=20e-3, out=OUT, focal_length=20e-3)
+
+
+def test_an_intensity_that_overflows_float32_says_so():
+    with pytest.raises(ValueError, match="overflowed its dtype torch.float32"):
+        optics.psf(AP * 1e30, GRID, wavelength=550e-9, out=OUT)
+    assert bool(torch.isfinite(optics.psf(AP.double() * 1e30, GRID, wavelength=550e-9, out=OUT)).all())  # float64 holds it
+
+
 def test_wrong_aperture_shape():
     with pytest.raises(ValueError, match=r"\(\.\.\., 64, 64\)"):
         optics.psf(AP[:, :10], GRID, wavelength=550e-9, out=OUT)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import warnings
 import weakref
 
@@ -34,6 +35,23 @@ METHODS = ("rs", "ochoa", "fresnel")
 
 def _positive(value, name: str) -> float:
     return positive(value, name, what="a positive, finite number (SI units)")
+
+
+def _offset(value) -> float:
+    """The window's shift in metres, a finite real number (0 allowed, negative allowed)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ParameterError(f"offset must be a finite shift in metres, got {value!r}")
+    return float(value)
+
+
+def _finite_result(u: torch.Tensor, field: torch.Tensor, name: str = "field (aperture)") -> torch.Tensor:
+    """``u`` (a window, small next to the pupil plane), refused where it holds NaN or inf: then the input
+    (read only on this error path) or an overflow is named."""
+    if bool(torch.isfinite(u).all()):
+        return u
+    culprit = f"{name} holds NaN or inf values" if not bool(torch.isfinite(field).all()) else \
+        f"the result overflowed its dtype {u.dtype} (scale the {name} down or compute in float64)"
+    raise ValueError(f"the propagated window is not finite: {culprit}")
 
 
 def _vacuum_wavelengths(wavelength, device) -> torch.Tensor:
@@ -213,7 +231,9 @@ def propagate(
             ``False`` build them per call, or a :class:`~torchglare.optics.PupilFactorCache`.
 
     Returns:
-        complex64 for float32/complex64 input, complex128 for float64/complex128 input.
+        complex64 for float32/complex64 input, complex128 for float64/complex128 input. A window that is
+        not finite (a NaN or inf in ``field``, or an overflow of its dtype) is refused (``ValueError``,
+        one check of the window: the pupil plane is read only on that error path).
 
     Shape:
         ``field``: ``(*B, N, N)``; output ``(*B, M, M)``, or ``(K, *B, M, M)`` for K wavelengths.
@@ -222,6 +242,7 @@ def propagate(
     _check_field(field, grid)
     z = _positive(distance, "distance")
     n_med = _positive(refractive_index, "refractive_index")
+    offset = _offset(offset)
     f = None if focal_length is None else _positive(focal_length, "focal_length")
     device = field.device
     if field.dtype in (torch.float16, torch.bfloat16):
@@ -234,7 +255,7 @@ def propagate(
         window, exact = _rs_window(grid, out, offset)
         u = rayleigh_sommerfeld(field, grid, window, wavelength_medium=lam_m, distance=z, extra_path=extra)
         if exact:
-            return u
+            return _finite_result(u, field)
         warnings.warn(
             f"method='rs' samples the retina at the pupil spacing {grid.spacing * 1e6:.4g} µm; the field was "
             f"interpolated onto the requested spacing {out.spacing * 1e6:.4g} µm. For an exact result use a pupil "
@@ -242,7 +263,7 @@ def propagate(
             ResamplingWarning,
             stacklevel=2,
         )
-        return resample_field(u, grid.spacing, out, offset=offset)
+        return _finite_result(resample_field(u, grid.spacing, out, offset=offset), field)
     fn = ochoa if method == "ochoa" else fresnel
     cache = resolve_factor_cache(factor_cache)
     block = _remembered_crop(cache, field, grid) if crop and transform == "czt" else None
@@ -260,7 +281,7 @@ def propagate(
            offset=offset, algorithm=algorithm, fft_size=fft_size, factor=factor, cache=dft)
     if cache is not None:
         cache.trim()
-    return u
+    return _finite_result(u, field)
 
 
 def _remembered_crop(cache, field: torch.Tensor, grid: Grid):
@@ -331,7 +352,7 @@ class Propagation(nn.Module):
         s = settings
         grid, out, method, transform, lens = s.grid, s.out, s.method, s.transform, s.lens
         _check_options(method, transform, lens, s.check_sampling, grid, out)
-        self.offset, self.crop = float(s.offset), bool(s.crop)
+        self.offset, self.crop = _offset(s.offset), bool(s.crop)
         self.grid, self.out = grid, out
         self.distance = _positive(s.distance, "distance")
         self.refractive_index = _positive(s.refractive_index, "refractive_index")

@@ -9,7 +9,7 @@ from ..errors import ParameterError
 from ..twins import arguments, module_settings
 from ..validation import integer
 from .grid import Grid
-from .propagate import Propagation, _check_field, _positive, propagate
+from .propagate import Propagation, _check_field, _finite_result, _positive, propagate
 
 __all__ = ["psf", "PSF", "supersampled_window"]
 
@@ -94,7 +94,8 @@ def psf(
             :class:`~torchglare.optics.sweep.PSFSweep` does).
 
     Returns:
-        A real tensor (float32 for float32/complex64 apertures, float64 otherwise).
+        A real tensor (float32 for float32/complex64 apertures, float64 otherwise); one that would not be
+        finite (a NaN or inf aperture, or ``|U|²`` beyond the dtype) is refused (``ValueError``).
 
     Shape:
         ``(*B, M, M)``, or ``(K, *B, M, M)`` for K wavelengths.
@@ -115,13 +116,13 @@ def psf(
         sweep = PSFSweep(aperture, grid, out, wl, focal_length=focal_length, refractive_index=refractive_index,
                          method=method, transform=transform, lens=lens, supersample=supersample,
                          check_sampling=check_sampling, crop=crop)
-        got = sweep(0, len(wl))
+        got = _finite_result(sweep(0, len(wl)), aperture, "aperture")
         return got[0] if one else got
     s, settings = _propagation_settings(arguments(psf, locals(), inputs=("aperture",)))
     if isinstance(grid, Grid):
         _check_field(aperture, grid, "aperture")
     u = propagate(aperture, **settings)
-    return _bin(u.real.square() + u.imag.square(), out.size, s)
+    return _finite_result(_bin(u.real.square() + u.imag.square(), out.size, s), aperture, "aperture")
 
 
 def _by_rows(aperture, grid, wavelength, method, transform, distance, focal_length, algorithm) -> bool:
