@@ -39,3 +39,22 @@ def test_one_type_per_kind_of_mistake(make, error):
 def test_a_glare_angle_in_degrees_is_named():
     with pytest.raises(ParameterError, match="radians"):
         Glare(math.degrees(0.5))
+
+
+@pytest.mark.parametrize("settings, name", [
+    (dict(max_window=0), "max_window"), (dict(max_window=2), "max_window"), (dict(max_window=9.0), "max_window"),
+    (dict(max_wavelengths=0), "max_wavelengths"), (dict(max_wavelengths=True), "max_wavelengths"),
+    (dict(max_pupil_size=0), "max_pupil_size"), (dict(max_pupil_size=8), "max_pupil_size"),
+    (dict(visible_error=0.0), "visible_error"), (dict(visible_error=math.nan), "visible_error"),
+])
+def test_plan_caps_and_target_are_checked_when_the_module_is_made(settings, name):
+    """They were taken as given: max_window=0 asked for a window of −1 pixels, max_wavelengths=0 for none."""
+    with pytest.raises(ParameterError, match=name):
+        Glare(0.5, **settings)
+
+
+@pytest.mark.parametrize("threshold", [-1.0, math.nan, math.inf, "1"])
+def test_a_fixed_threshold_is_a_luminance(threshold):
+    """A NaN threshold made no pixel a source, a negative one every pixel; both without a word."""
+    with pytest.raises(ParameterError, match="threshold must be a non-negative, finite luminance"):
+        Glare(0.5)(torch.rand(1, 3, 8, 8), threshold=threshold)

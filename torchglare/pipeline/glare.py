@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from ..errors import ParameterError, ShapeError
-from ..validation import choice
+from ..validation import choice, integer, non_negative, positive
 from ..cache import MemoCache
 from ..twins import arguments, module_settings
 from ..eye import Eye
@@ -263,8 +263,12 @@ class Glare(nn.Module):
                                       ref_white=100.0 if s.ref_white is None else s.ref_white, k_cone=s.k_cone,
                                       k_rod=s.k_rod, rod_saturation=s.rod_saturation, encoding=s.encoding,
                                       learnable=learnable, check_finite=False)
-        self.visible_error = s.visible_error
-        self.max_wavelengths, self.max_window, self.max_pupil_size = s.max_wavelengths, s.max_window, s.max_pupil_size
+        self.visible_error = positive(s.visible_error, "visible_error", what="a positive, finite error in thresholds (JND)")
+        self.max_wavelengths = None if s.max_wavelengths is None else integer(s.max_wavelengths, "max_wavelengths")
+        self.max_window = None if s.max_window is None else integer(
+            s.max_window, "max_window", minimum=3, what="a window of at least 3 pixels (an integer ≥ 3)")
+        self.max_pupil_size = integer(s.max_pupil_size, "max_pupil_size", minimum=16,
+                                      what="a pupil grid size of at least 16 samples (an integer ≥ 16)")
         self.clamp, self.cache, self.progress, self.check_finite = s.clamp, s.cache, s.progress, s.check_finite
         self._psf: SpectralPSF | None = None
         self._psf_key = None
@@ -448,6 +452,9 @@ class Glare(nn.Module):
         """``(display, info)``: :meth:`forward`'s output and the :class:`GlareInfo` of the call (``None``
         for an empty batch), whose ``stimulus`` is ``(B, 4, H, W)`` also for a ``(3, H, W)`` input."""
         _check_image(image, self.check_finite)
+        if threshold is not None:
+            threshold = non_negative(float(threshold) if isinstance(threshold, torch.Tensor) and threshold.numel() == 1
+                                     else threshold, "threshold", what="a non-negative, finite luminance in cd/m²")
         x = image.unsqueeze(0) if image.ndim == 3 else image
         if x.shape[0] == 0:
             return image.new_empty(image.shape), None
