@@ -58,3 +58,21 @@ def test_a_fixed_threshold_is_a_luminance(threshold):
     """A NaN threshold made no pixel a source, a negative one every pixel; both without a word."""
     with pytest.raises(ParameterError, match="threshold must be a non-negative, finite luminance"):
         Glare(0.5)(torch.rand(1, 3, 8, 8), threshold=threshold)
+
+
+def test_even_and_non_finite_kernels_are_refused():
+    """An even kernel has no centre pixel (it was an opaque broadcasting error deep in the convolution);
+    a NaN kernel made every output pixel NaN."""
+    from torchglare.pipeline import add_glare, fft_convolve
+
+    image = torch.rand(1, 3, 16, 16)
+    with pytest.raises(ShapeError, match="odd side"):
+        fft_convolve(torch.rand(1, 4, 16, 16), torch.ones(4, 4, 4) / 16)
+    with pytest.raises(ShapeError, match="odd side"):
+        apply_glare(image, torch.ones(4, 4, 4) / 16)
+    bad = torch.ones(4, 3, 3) / 9
+    bad[1, 1, 1] = math.nan
+    with pytest.raises(ValueError, match="kernels hold NaN or inf"):
+        apply_glare(image, bad)
+    with pytest.raises(ValueError, match="kernels hold NaN or inf"):
+        add_glare(torch.rand(1, 4, 16, 16), bad, torch.ones(1, 1, 16, 16))

@@ -195,7 +195,8 @@ def apply_glare(
             highlight's width); ``"pixels"``: every source pixel convolved.
 
     Raises:
-        ValueError: a bad setting, an integer image, NaN/inf values, or LDR values out of range.
+        ValueError: a bad setting, an integer image, NaN/inf values (in the image or the kernels), or LDR
+            values out of range.
 
     Returns:
         ``(B, 3, H, W)`` in ``image``'s dtype.
@@ -215,6 +216,8 @@ def apply_glare(
     channels = 4 if rods else 3
     if kernels.ndim not in (3, 4) or kernels.shape[-3] < channels or kernels.shape[-1] != kernels.shape[-2]:
         raise ShapeError(f"kernels must have shape (B, {channels} or 4, M, M) or ({channels}, M, M), got {tuple(kernels.shape)}")
+    if check_finite and not bool(torch.isfinite(kernels.detach()).all()):
+        raise ValueError("kernels hold NaN or inf values (pass check_finite=False to skip this check)")
     work = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
     x = image.to(work)
     if matrices is None:

@@ -7,6 +7,7 @@ import itertools
 import torch
 
 from ..broadcast import broadcast_shapes
+from ..errors import ShapeError
 from ..optics.czt import next_fast_len
 from .workspace import Workspace
 
@@ -16,11 +17,13 @@ __all__ = ["fft_convolve", "KernelSpectrum", "padded_size", "wrapped_spectrum", 
 
 def _check(image_shape: tuple, kernel_shape: tuple) -> None:
     if len(image_shape) < 3:
-        raise ValueError(f"image must have shape (*B, C, H, W), got {tuple(image_shape)}")
+        raise ShapeError(f"image must have shape (*B, C, H, W), got {tuple(image_shape)}")
     if len(kernel_shape) < 3 or kernel_shape[-1] != kernel_shape[-2]:
-        raise ValueError(f"kernel must have shape (C, M, M), got {tuple(kernel_shape)}")
+        raise ShapeError(f"kernel must have shape (C, M, M), got {tuple(kernel_shape)}")
+    if kernel_shape[-1] % 2 == 0:
+        raise ShapeError(f"kernel must have an odd side M (its centre on the pixel M//2), got {tuple(kernel_shape)}")
     if kernel_shape[-3] not in (1, image_shape[-3]):
-        raise ValueError(f"kernel has {kernel_shape[-3]} channels, the image {image_shape[-3]}")
+        raise ShapeError(f"kernel has {kernel_shape[-3]} channels, the image {image_shape[-3]}")
 
 
 def padded_size(height: int, width: int, ry: int, rx: int) -> tuple[int, int]:

@@ -102,6 +102,8 @@ def add_glare(stimulus: torch.Tensor, kernels, weight: torch.Tensor, *, gain=Non
 
     def prepare():
         k = psf.kernels if psf is not None else kernels
+        if not bool(torch.isfinite(k).all()):  # checked where the spectra are made (once per kernels with a cache)
+            raise ValueError("kernels hold NaN or inf values: an energy-normalised kernel is finite")
         return prepare_convolution(k.to(dtype=work, device=stimulus.device), h, w, smooth)
 
     def convolved(light):
