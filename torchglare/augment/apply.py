@@ -6,7 +6,6 @@ import math
 import numbers
 
 import torch
-from kornia.color import linear_rgb_to_rgb, rgb_to_linear_rgb
 
 from ..errors import ParameterError, ShapeError
 from ..validation import choice
@@ -15,6 +14,7 @@ from ..pipeline.point_sources import POINT_SIZE, PointSources
 from ..pipeline.sources import add_glare, clamp_unit
 from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response, resolve_encoding
 from ..response.colour import mix_channels
+from ..response.srgb_table import srgb_curve
 from ..response.stimulus import stimulus_matrix
 
 __all__ = ["apply_glare", "source_weight", "check_ldr_input", "desaturate", "GAMUTS", "MODES", "OUTPUTS", "RESPONSES", "ENCODINGS",
@@ -137,7 +137,8 @@ def apply_glare(
     """Add glare to ``image`` with one energy-normalised kernel set per sample (Eq. 13–14 stimulus ⊛ PSF).
 
     1. To retinal stimulus. ``mode="ldr"``: the image is a display image in [0, 1] (clamped), sRGB
-       encoded; the inverse display is kornia's :func:`~kornia.color.rgb_to_linear_rgb`, then
+       encoded; the inverse display is kornia's :func:`~kornia.color.rgb_to_linear_rgb` (by its chord table
+       without a gradient, :func:`~torchglare.response.srgb_table.srgb_curve`, within 10⁻⁶ relative), then
        display white (1.0) stands for ``white_luminance`` cd/m². ``mode="hdr"``: the image is linear
        RGB and ``image · exposure`` is in cd/m². Then :func:`~torchglare.response.stimulus_matrix`
        gives L, M, S (and rod) stimulus.
@@ -231,7 +232,8 @@ def apply_glare(
         x = clamp_unit(x)
         w = source_weight(x.amax(dim=-3, keepdim=True), threshold) if source_gradient else \
             source_weight(x.detach().amax(dim=-3, keepdim=True), threshold)
-        cd = rgb_to_linear_rgb(x) * white
+        linear = srgb_curve(x, inverse=True)
+        cd = linear.mul_(white) if not (linear.requires_grad or white.requires_grad) else linear * white
     else:
         cd = x * float(exposure) if exposure != 1.0 else x
         with torch.no_grad():
@@ -255,5 +257,5 @@ def apply_glare(
         return clamp_unit(rgb).to(image.dtype)
     rgb = clamp_unit((mix_channels(to_rgb, glared) - black) / (top - black))
     if resolve_encoding(encoding, linear_light=True) == "srgb":  # linear light: sRGB again, like the input
-        rgb = linear_rgb_to_rgb(rgb)
+        rgb = srgb_curve(rgb)
     return rgb.to(image.dtype)
