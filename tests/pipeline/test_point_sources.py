@@ -123,6 +123,31 @@ def test_gradients_flow_to_the_light():
     assert torch.autograd.gradcheck(lambda s: add_glare(s, kernel, mask, points=pts), (stim,), eps=1e-6, atol=1e-6)
 
 
+@pytest.mark.parametrize("per_image", [False, True])
+def test_the_stamps_gradient_is_the_slice_by_slice_one(per_image):
+    """The stamp's own backward (windows' dot products) against autograd through the slice-by-slice sum and
+    gradcheck; points at the border (windows cut off) and per-image kernels; a gradient to the kernels too."""
+    from torchglare.pipeline.point_sources import _stamp
+
+    g = torch.Generator().manual_seed(5)
+    y = torch.full((2, 1, 12, 15), 0.01, dtype=torch.float64)
+    y[0, :, 0:2, 13:15] = 40.0  # at the corner: its kernel windows are cut off
+    y[1, :, 6, 7] = 25.0
+    pts = PointSources(y, 1.0, 8)
+    kernels = torch.rand(*((2,) if per_image else ()), 3, 9, 9, dtype=torch.float64, generator=g)
+    share = torch.rand(4, pts.count, 3, dtype=torch.float64, generator=g).requires_grad_()
+    assert torch.autograd.gradcheck(lambda sh: pts.stamp(sh, kernels), (share,), eps=1e-6, atol=1e-8)
+    weights = torch.rand(2, 3, 12, 15, dtype=torch.float64, generator=g)
+    (pts.stamp(share, kernels) * weights).sum().backward()
+    ours, share.grad = share.grad, None
+    windows = pts._windows(9)
+    (_stamp(share.reshape(-1, 3), kernels, windows, pts.shape) * weights).sum().backward()  # slice by slice
+    torch.testing.assert_close(ours, share.grad, rtol=1e-12, atol=1e-14)
+    learnt = kernels.clone().requires_grad_()
+    (pts.stamp(share.detach(), learnt) * weights).sum().backward()  # kernels with a gradient: the slice-by-slice sum
+    assert learnt.grad is not None and float(learnt.grad.abs().sum()) > 0
+
+
 def test_no_compact_source_is_the_plain_convolution():
     y = torch.full((1, 1, 30, 30), 5.0, dtype=torch.float64)  # one source filling the frame: too large
     pts = PointSources(y, 1.0, 8)

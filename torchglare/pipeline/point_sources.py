@@ -164,24 +164,30 @@ class PointSources:
         """``K ⊛ P`` by adding a kernel per splat pixel (float64, no FFT and no round-off beyond the adds;
         cheaper than a convolution for a few points): each kernel, scaled by its pixel's light, added to
         the window it covers as one slice (the part off the image dropped). ``kernels``: ``(C, M, M)`` or
-        per image ``(B, C, M, M)``.
+        per image ``(B, C, M, M)``. A gradient to the light (not to the kernels) is the windows' dot
+        products with the output's gradient (:class:`_Stamp`): recorded slice by slice, each slice's
+        backward copied the whole output (RandomGlare's forward+backward took 6× its forward).
 
         Shape:
             ``(B, C, H, W)`` float64.
         """
+        light = share.reshape(-1, kernels.shape[-3]).to(torch.float64)
+        k = kernels.to(torch.float64)
+        windows = self._windows(k.shape[-1])
+        if torch.is_grad_enabled() and light.requires_grad and not k.requires_grad:
+            return _Stamp.apply(light, k.detach(), windows, self.shape)
+        return _stamp(light, k, windows, self.shape)
+
+    def _windows(self, m: int) -> list[tuple[int, int, int, int, int, int, int]]:
+        """Per splat pixel: its image and the window ``ys:ye, xs:xe`` its kernel covers on the image, and the
+        kernel's first row and column there."""
         b, h, w = self.shape
-        c, m = kernels.shape[-3], kernels.shape[-1]
         rows, cols, _ = self.splat
         r = m // 2
-        k = kernels.to(torch.float64)
-        light = share.reshape(-1, c).to(torch.float64)
-        out = light.new_zeros(b, c, h, w)
-        for i, y, x, v in zip(self.image_index().reshape(-1).tolist(), rows.reshape(-1).tolist(),
-                              cols.reshape(-1).tolist(), light.unbind(0)):
+        out = []
+        for i, y, x in zip(self.image_index().reshape(-1).tolist(), rows.reshape(-1).tolist(), cols.reshape(-1).tolist()):
             ys, ye, xs, xe = max(y - r, 0), min(y + r + 1, h), max(x - r, 0), min(x + r + 1, w)
-            kernel = k[i] if k.ndim == 4 else k
-            window = kernel[:, ys - (y - r) : ye - (y - r), xs - (x - r) : xe - (x - r)]
-            out[i, :, ys:ye, xs:xe] += v[:, None, None] * window
+            out.append((i, ys, ye, xs, xe, ys - (y - r), xs - (x - r)))
         return out
 
     @staticmethod
@@ -230,3 +236,34 @@ class PointSources:
         inside = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
         img = self.image[chosen][:, None, None].expand(n, t, t)
         return (img[inside], (ty * w + tx)[inside]), spread.permute(0, 2, 3, 1)[inside]
+
+
+def _stamp(light: torch.Tensor, k: torch.Tensor, windows, shape) -> torch.Tensor:
+    """:meth:`PointSources.stamp`'s sum: ``light`` ``(P, C)``, ``k`` ``(C, M, M)`` or ``(B, C, M, M)``."""
+    b, h, w = shape
+    out = light.new_zeros(b, k.shape[-3], h, w)
+    for (i, ys, ye, xs, xe, ky, kx), v in zip(windows, light.unbind(0)):
+        kernel = k[i] if k.ndim == 4 else k
+        out[i, :, ys:ye, xs:xe] += v[:, None, None] * kernel[:, ky : ky + ye - ys, kx : kx + xe - xs]
+    return out
+
+
+class _Stamp(torch.autograd.Function):
+    """:func:`_stamp`, linear in the light: the gradient of a point's light in channel ``c`` is its kernel
+    window's dot product with the output's gradient there (one small reduction per point)."""
+
+    @staticmethod
+    def forward(ctx, light, k, windows, shape):
+        ctx.save_for_backward(k)
+        ctx.windows = windows
+        return _stamp(light, k, windows, shape)
+
+    @staticmethod
+    def backward(ctx, grad):
+        (k,) = ctx.saved_tensors
+        rows = []
+        for i, ys, ye, xs, xe, ky, kx in ctx.windows:
+            kernel = k[i] if k.ndim == 4 else k
+            window = kernel[:, ky : ky + ye - ys, kx : kx + xe - xs]
+            rows.append(torch.linalg.vecdot(grad[i, :, ys:ye, xs:xe].flatten(-2), window.flatten(-2)))
+        return torch.stack(rows) if rows else grad.new_zeros(0, k.shape[-3]), None, None, None
