@@ -93,14 +93,18 @@ def test_bright_level_is_the_scaled_geometric_mean():
     assert torch.allclose(bright_level(torch.zeros(1, 1, 4, 4), factor=1.0), torch.tensor(1e-6))
 
 
-def test_gradcheck_through_the_split():
-    k = _kernel(2 * 9 + 1, channels=1)
+@pytest.mark.parametrize("batch, channels", [(1, 1), (2, 2)])
+def test_gradcheck_through_the_split(batch, channels):
+    """Through the planes' unbinding and the tiles' own backward (neighbouring tiles' windows overlap)."""
+    k = _kernel(2 * 9 + 1, channels=channels)
     op = NearField(k, 12, 16, torch.float64, core_radius=3, split=True)
-    x = (torch.rand(1, 1, 12, 16, dtype=torch.float64) * 0.1)
-    x[0, 0, 2, 3] = x[0, 0, 11, 15] = 5.0
+    x = (torch.rand(batch, channels, 12, 16, dtype=torch.float64) * 0.1)
+    x[0, :, 2, 3] = x[0, :, 11, 15] = x[-1, :, 6, 5] = x[-1, :, 6, 6] = 5.0
     x.requires_grad_(True)
     level = torch.tensor(1.0, dtype=torch.float64).reshape(1, 1, 1, 1)
+    assert op._tiles(x.detach() - 1.0 > 0).shape[0] >= 3
     assert torch.autograd.gradcheck(lambda s: op.split(s, level), (x,))
+    torch.testing.assert_close(op.split(x, level), op.split(x.detach(), level), rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("size", [(216, 384)])

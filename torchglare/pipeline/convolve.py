@@ -115,7 +115,17 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, ad
     if grad:
         if add is not None:
             raise ValueError("inverse_on_image: add is for calls outside autograd graphs")
-        return torch.stack([plane(idx) for idx in indices]).reshape(*lead, height, width)
+        # each plane by unbinding (whose backward stacks the planes' gradients once): indexing a plane out of
+        # a tensor in the graph made its backward fill a zero tensor of the whole batch, once per plane
+        planes = [(_plane_views(sp, len(lead)), None if k is None else _plane_views(k, len(lead))) for sp, k in full]
+        rows = []
+        for idx in indices:
+            (sp, k), rest = planes[0], planes[1:]
+            acc = sp[idx] if k is None else sp[idx] * k[idx]
+            for sp2, k2 in rest:
+                acc = acc + (sp2[idx] if k2 is None else sp2[idx] * k2[idx])
+            rows.append(image_of_spectrum(acc, padded, height, width))
+        return torch.stack(rows).reshape(*lead, height, width)
     real = terms[0][0].real.dtype
     out = torch.empty(*lead, height, width, dtype=real, device=terms[0][0].device)
     for idx in indices:
@@ -125,6 +135,14 @@ def inverse_on_image(terms, padded: tuple[int, int], height: int, width: int, ad
         else:
             add(idx, out[idx], image)
     return out
+
+
+def _plane_views(t: torch.Tensor, dims: int) -> dict:
+    """``{index: plane}`` of the ``dims`` leading axes of ``t`` by nested ``unbind`` (views; an expanded axis
+    is not copied)."""
+    if dims == 0:
+        return {(): t}
+    return {(i, *k): v for i, sub in enumerate(t.unbind(0)) for k, v in _plane_views(sub, dims - 1).items()}
 
 
 class KernelSpectrum:

@@ -234,13 +234,11 @@ class NearField:
         size = b + 2 * r
         spread = torch.fft.irfft2(torch.fft.rfft2(blocks, s=(n, n)) * core, s=(n, n))[..., :size, :size]
         spread = spread.to(flat_out.dtype)
-        h, w = self.height, self.width
-        # the windows overlap: added one by one (an accumulating index_put_ of them all is 4× slower on the CPU)
-        for k, (i, ty, tx) in enumerate(tiles.tolist()):
-            y0, x0 = ty * b - r, tx * b - r
-            ys, xs, ye, xe = max(y0, 0), max(x0, 0), min(y0 + size, h), min(x0 + size, w)
-            flat_out[i, :, ys:ye, xs:xe] += spread[k, :, ys - y0 : ye - y0, xs - x0 : xe - x0]
-        return flat_out
+        windows = _tile_windows(tiles.tolist(), b, r, size, self.height, self.width)
+        if torch.is_grad_enabled() and (spread.requires_grad or flat_out.requires_grad):
+            # recorded slice by slice, each window's add copied the whole output in backward (O(T) frames)
+            return flat_out + _PlacedTiles.apply(spread, windows, tuple(flat_out.shape))
+        return _place_tiles(flat_out, spread, windows)
 
     def _tiles(self, bright: torch.Tensor) -> torch.Tensor:
         """``(T, 3)``: (flat batch index, tile row, tile column) of the tiles where ``bright`` (the light above
@@ -268,3 +266,39 @@ class NearField:
         flat_out, flat_bright = out.reshape(-1, *out.shape[-3:]), bright.reshape(-1, *bright.shape[-3:])
         blocks = self._gather(flat_bright, tiles, 0, self.tile).to(torch.float64)
         return self._spread_tiles(flat_out, blocks, tiles).reshape(*lead, *out.shape[-3:])
+
+
+def _tile_windows(tiles: list, b: int, r: int, size: int, h: int, w: int) -> list[tuple[int, ...]]:
+    """Per tile ``(i, ty, tx)``: its image and the window ``ys:ye, xs:xe`` its ``size²`` output covers on the
+    image (it starts ``r`` pixels before the tile), and where that window starts in the output."""
+    out = []
+    for i, ty, tx in tiles:
+        y0, x0 = ty * b - r, tx * b - r
+        ys, xs, ye, xe = max(y0, 0), max(x0, 0), min(y0 + size, h), min(x0 + size, w)
+        out.append((i, ys, ye, xs, xe, ys - y0, xs - x0))
+    return out
+
+
+def _place_tiles(flat_out: torch.Tensor, spread: torch.Tensor, windows) -> torch.Tensor:
+    """``flat_out`` plus each tile's ``spread`` at its window, in place."""
+    # the windows overlap: added one by one (an accumulating index_put_ of them all is 4× slower on the CPU)
+    for k, (i, ys, ye, xs, xe, oy, ox) in enumerate(windows):
+        flat_out[i, :, ys:ye, xs:xe] += spread[k, :, oy : oy + ye - ys, ox : ox + xe - xs]
+    return flat_out
+
+
+class _PlacedTiles(torch.autograd.Function):
+    """The tiles' ``spread`` placed on a zero image of ``shape``; its gradient is the output gradient's
+    windows (one small copy per tile), whatever the number of tiles."""
+
+    @staticmethod
+    def forward(ctx, spread, windows, shape):
+        ctx.windows, ctx.size = windows, spread.shape[-2:]
+        return _place_tiles(spread.new_zeros(shape), spread, windows)
+
+    @staticmethod
+    def backward(ctx, grad):
+        out = grad.new_zeros(len(ctx.windows), grad.shape[1], *ctx.size)
+        for k, (i, ys, ye, xs, xe, oy, ox) in enumerate(ctx.windows):
+            out[k, :, oy : oy + ye - ys, ox : ox + xe - xs] = grad[i, :, ys:ye, xs:xe]
+        return out, None, None
