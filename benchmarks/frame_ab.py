@@ -6,7 +6,7 @@ Each round runs, for each tree in turn, a fresh Python process with that tree fi
 ``Eye(3 mm)``, ``max_wavelengths=24``, ``max_window=129``, ``max_pupil_size=2048``), one warm-up call
 (the PSF from the shared on-disk cache), then ``--calls`` cached calls, each followed by the unit (median
 of 7 ``rfft2`` of a float32 1440×2250 plane). Per stage (``GlareInfo.timings``) the best call in seconds
-and the best ratio to its unit; the display of the last call is compared against the first tree's
+and its ratio to the fastest unit (each column at its best, ratios of those); the display of the last call is compared against the first tree's
 (max |Δ| in 1/255 of display white).
 
     python -m benchmarks.frame_ab BEFORE_TREE AFTER_TREE [--rounds 2] [--calls 5] [--out DIR]
@@ -51,8 +51,11 @@ for _ in range(int(sys.argv[1])):
     un = unit()
     for k, v in dict(total=total, **{k: v for k, v in info.timings.items() if k != "psf"}).items():
         best[k + "_s"] = min(best.get(k + "_s", 1e9), v)
-        best[k + "_x"] = min(best.get(k + "_x", 1e9), v / un)
     best["unit_ms"] = min(best.get("unit_ms", 1e9), un * 1e3)
+# ratios of the bests (the best of each ratio picked the call whose unit ran slowest: 29 units for a 0.169 s
+# call when the fastest unit was 3.45 ms)
+for k in [k[:-2] for k in best if k.endswith("_s")]:
+    best[k + "_x"] = best[k + "_s"] / (best["unit_ms"] * 1e-3)
 torch.save(out, sys.argv[2])
 print(json.dumps(dict(best, torchglare=os.path.dirname(__import__("torchglare").__file__))))
 '''
@@ -96,7 +99,7 @@ def main(argv=None) -> None:
              f"{machine()}. Load average (1/5/15 min) {load0[0]:.2f}/{load0[1]:.2f}/{load0[2]:.2f} at the start, "
              f"{load1[0]:.2f}/{load1[1]:.2f}/{load1[2]:.2f} at the end; {time.perf_counter() - t0:.0f} s. Command: "
              f"`python -m benchmarks.frame_ab {' '.join(str(t) for t in args.trees)} --rounds {args.rounds} --calls "
-             f"{args.calls}`. Best of {args.calls} cached calls per process (seconds, and the best ratio to the unit, "
+             f"{args.calls}`. Best of {args.calls} cached calls per process (seconds, and their ratio to the fastest unit, "
              "one float32 1440×2250 rfft2, timed after each call); Δ: the last display against the first tree's, in "
              "1/255 of display white.", "",
              "| round | tree | total s | plan s | convolve s | response s | total ×unit | plan ×unit | convolve ×unit "
