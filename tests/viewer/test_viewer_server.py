@@ -82,6 +82,9 @@ def test_bad_requests_get_one_line_and_the_server_goes_on(viewer):
         ("POST", "/api/state", json.dumps({"ref_black": 50.0}).encode(), "higher combined brightness"),
         ("POST", "/api/state", json.dumps({"k_kone": 1}).encode(), "unknown setting 'k_kone'"),
         ("GET", "/api/source?x=999&y=0", None, "must lie in the image"),
+        ("GET", "/api/source?y=0", None, "takes the pixel as whole numbers"),  # was the bare KeyError "'x'"
+        ("GET", "/api/source?x=a&y=0", None, "takes the pixel as whole numbers"),
+        ("POST", "/api/state", json.dumps({"max_window": 2}).encode(), "max_window must be a window of at least 3"),
     ):
         status, reply = request(url, method, path, body)
         message = json.loads(reply)["error"]

@@ -152,7 +152,11 @@ class _Handler(BaseHTTPRequestHandler):
                 q = parse_qs(url.query)
                 from .source import describe_source
 
-                return self._json(describe_source(state, int(q["x"][0]), int(q["y"][0])))
+                try:
+                    x, y = int(q["x"][0]), int(q["y"][0])
+                except (KeyError, ValueError):
+                    raise ParameterError(f"/api/source takes the pixel as whole numbers ?x=…&y=…, got {url.query!r}") from None
+                return self._json(describe_source(state, x, y))
             return self._error(404, f"no such path: {path}")
         except (ParameterError, ValueError, KeyError) as e:  # a bad request: say what to change
             return self._error(400, str(e))
