@@ -76,3 +76,17 @@ def test_even_and_non_finite_kernels_are_refused():
         apply_glare(image, bad)
     with pytest.raises(ValueError, match="kernels hold NaN or inf"):
         add_glare(torch.rand(1, 4, 16, 16), bad, torch.ones(1, 1, 16, 16))
+
+
+def test_a_psf_that_is_not_a_spectral_psf_and_negative_sensitivities_are_named():
+    from torchglare.response import GlareResponse, glare_response
+
+    with pytest.raises(ParameterError, match="psf must be a torchglare.spectral.SpectralPSF"):
+        Glare(0.5)(torch.rand(1, 3, 8, 8), psf=torch.ones(4, 3, 3))  # was AttributeError: no 'outside'
+    lms, rod = torch.rand(1, 3, 4, 4), torch.rand(1, 1, 4, 4)
+    for name in ("k_cone", "k_rod"):
+        with pytest.raises(ParameterError, match=f"{name} must be a sensitivity ≥ 0"):
+            GlareResponse(**{name: -1.0})
+        with pytest.raises(ParameterError, match=f"{name} must be a sensitivity ≥ 0"):
+            glare_response(lms, rod, **{name: -0.5})
+    GlareResponse(k_cone=0.0)(lms, rod)  # 0 is a sensitivity: the cones see nothing

@@ -452,6 +452,8 @@ class Glare(nn.Module):
         """``(display, info)``: :meth:`forward`'s output and the :class:`GlareInfo` of the call (``None``
         for an empty batch), whose ``stimulus`` is ``(B, 4, H, W)`` also for a ``(3, H, W)`` input."""
         _check_image(image, self.check_finite)
+        if psf is not None and not isinstance(psf, SpectralPSF):
+            raise ParameterError(f"psf must be a torchglare.spectral.SpectralPSF (e.g. a GlareInfo's psf), got {type(psf).__name__}")
         if threshold is not None:
             threshold = non_negative(float(threshold) if isinstance(threshold, torch.Tensor) and threshold.numel() == 1
                                      else threshold, "threshold", what="a non-negative, finite luminance in cd/m²")

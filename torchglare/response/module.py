@@ -150,6 +150,9 @@ def glare_response(
         check_scalar_or_tensor(name, value, check_finite or not isinstance(value, torch.Tensor))
     if (check_finite or not isinstance(rod_saturation, torch.Tensor)) and not bool((torch.as_tensor(rod_saturation) > 0).all()):
         raise ParameterError(f"rod_saturation must be positive (cd/m²), got {rod_saturation}")
+    for name, k in (("k_cone", k_cone), ("k_rod", k_rod)):
+        if (check_finite or not isinstance(k, torch.Tensor)) and not bool((torch.as_tensor(k) >= 0).all()):
+            raise ParameterError(f"{name} must be a sensitivity ≥ 0, got {k}")
     _check_stimulus(lms, rod, background, background_rod, check_finite)
     matrix = _lms_to_rgb(colourspace).to(lms.device)
     return _respond(lms, rod, background, background_rod, settings, matrix, encoding, check_finite)
@@ -247,6 +250,9 @@ class GlareResponse(nn.Module):
                 self.register_buffer(name, tensor)
         if not bool((self.rod_saturation > 0).all()):
             raise ParameterError(f"rod_saturation must be positive (cd/m²), got {rod_saturation}")
+        for name in ("k_cone", "k_rod"):  # learnt ones may drift below 0 later (counted as 0 then), not start there
+            if not bool((getattr(self, name).detach() >= 0).all()):
+                raise ParameterError(f"{name} must be a sensitivity ≥ 0, got {values[name]}")
         self.colourspace = colourspace
         self.encoding = encoding
         self.check_finite = check_finite
