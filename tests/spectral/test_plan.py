@@ -84,3 +84,23 @@ def test_wavelength_count_meets_its_stated_error_against_a_dense_reference():
     jnd = tvi(lb + glare, "cone")
     err = (ls * diff / jnd)[radii >= p]
     assert float(err.max()) <= plan.bounds["wavelengths"], (float(err.max()), plan.bounds["wavelengths"])
+
+
+@pytest.mark.parametrize("setting, name", [
+    (dict(image_pixels=0), "image_pixels"), (dict(visible_error=0.0), "visible_error"),
+    (dict(max_supersample=0), "max_supersample"), (dict(max_pupil_size=8), "max_pupil_size"),
+])
+def test_plan_settings_name_themselves(setting, name):
+    """They were a math domain error, a ZeroDivisionError, a supersample of 0 and a Grid's own message."""
+    from torchglare.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=name):
+        spectral.plan_glare(1e5, background_luminance=1.0, pixel_angle=1e-3, **setting)
+
+
+def test_a_bank_names_the_radius_it_refuses():
+    from torchglare.augment import PSFBank
+    from torchglare.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"pupil_radii must lie in \[0.00075, 0.004\] m"):
+        PSFBank(pupil_radii=(0.0,))  # was "must be a number or a sequence of numbers, got (0.0,)"

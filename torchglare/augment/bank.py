@@ -106,9 +106,10 @@ def _tuple(values, name: str, check) -> tuple:
     if isinstance(values, (numbers.Real, numbers.Integral)) and not isinstance(values, bool):
         values = (values,)
     try:
-        out = tuple(check(v) for v in values)
+        values = tuple(values)
     except TypeError:
         raise ValueError(f"{name} must be a number or a sequence of numbers, got {values!r}") from None
+    out = tuple(check(v) for v in values)  # its own message (a ParameterError is also a TypeError)
     if not out:
         raise ValueError(f"{name} must hold at least one value")
     if len(set(out)) != len(out):

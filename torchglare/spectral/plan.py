@@ -15,7 +15,7 @@ from ..optics.grid import Grid
 from ..optics.sampling import band_limited_supersample, fov_spacing, pupil_grid_size
 from ..response.tvi import tvi
 from ..errors import ParameterError
-from ..validation import positive
+from ..validation import integer, positive
 from .halo import halo_fraction_beyond, mean_profile
 from .wavelength_step import needle_step
 from .spectrum import quadrature_weights, spectral_power, wavelength_samples
@@ -237,6 +237,11 @@ def plan_glare(
     if theta >= math.pi / 4:
         raise ParameterError(f"pixel_angle must be below π/4 rad (one pixel), got {pixel_angle!r}")
     area_px = _positive(source_pixels, "source_pixels")
+    image_pixels = integer(image_pixels, "image_pixels", what="the image's larger side in pixels (an integer ≥ 1)")
+    visible_error = positive(visible_error, "visible_error", what="a positive, finite error in thresholds (JND)")
+    max_supersample = integer(max_supersample, "max_supersample")
+    max_pupil_size = integer(max_pupil_size, "max_pupil_size", minimum=16,
+                             what="a pupil grid size of at least 16 samples (an integer ≥ 16)")
     if eye is None:
         l_bg = _positive(background_luminance, "background_luminance", allow_zero=True)
         eye = Eye(float(pupil_radius)) if pupil_radius is not None else Eye.adapted(max(l_bg, 1e-6))
