@@ -47,6 +47,17 @@ def _glare(args, fov: float, image, *, eye, exposure: float = 1.0):
                  point_size=getattr(args, "point_size", 64), cache=not args.no_cache, progress=True), why
 
 
+def _check_output(path: Path, suffix: str, name: str) -> None:
+    """Before any work: ``path`` ends in ``suffix`` and its folder exists (a render should not end in a
+    write that could not succeed)."""
+    from .errors import ParameterError
+
+    if path.suffix.lower() != suffix:
+        raise ParameterError(f"{name} must be a {suffix} file, got '{path}'")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(2, f"no folder '{path.parent}' to write {name} into", str(path))
+
+
 def _write(png: Path | None, display, exr: Path | None, hdr) -> None:
     from .io import write_exr, write_png
 
@@ -147,6 +158,9 @@ def render_one(args) -> int:
     if args.fov is None:
         raise ParameterError("render needs --fov DEG (the image's horizontal field of view) or a --settings file with it "
                              "(see 'torchglare render --help')")
+    _check_output(Path(args.output), ".png", "OUT")
+    if args.exr is not None:
+        _check_output(Path(args.exr), ".exr", "--exr")
     t0 = time.perf_counter()
     image = read_exr(args.input).to(torch.float64 if args.precision == "float64" else torch.float32)
     t_read = time.perf_counter() - t0

@@ -3,7 +3,8 @@
 * :class:`ParameterError` — a setting of the wrong kind or outside its valid range;
 * :class:`ShapeError` — a tensor of the wrong shape or dtype;
 * :class:`UndersampledError` — a grid too coarse for the requested propagation;
-* :class:`ExrError` — an image file that cannot be read or written.
+* :class:`ExrError` — an image file that cannot be read or written;
+* :class:`PngError` — a PNG file that cannot be written.
 
 ``ParameterError`` and ``ShapeError`` are also ``ValueError`` and ``TypeError``, so code written
 against the built-in types keeps working. See ``docs/conventions.md#errors``.
@@ -14,6 +15,7 @@ __all__ = [
     "ParameterError",
     "ShapeError",
     "ExrError",
+    "PngError",
     "UndersampledError",
     "SamplingWarning",
     "ResamplingWarning",
@@ -34,6 +36,10 @@ class ShapeError(TorchglareError, ValueError, TypeError):
 
 class ExrError(TorchglareError, OSError):
     """An EXR file could not be read or written: damaged, truncated, unsupported or not an EXR file."""
+
+
+class PngError(TorchglareError, OSError):
+    """A display image could not be written as a PNG file (the cause is in the message)."""
 
 
 class UndersampledError(TorchglareError, ValueError):

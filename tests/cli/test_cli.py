@@ -145,8 +145,30 @@ def test_shared_damaged_files_exit_nonzero(shared_data, tmp_path, capsys):
 def test_unwritable_output_exits_1(tmp_path, capsys):
     img = tmp_path / "in.exr"
     write_exr(img, torch.full((3, 16, 16), 0.5))
-    assert main(["render", str(img), str(tmp_path / "no" / "such" / "dir" / "o.png"), "--fov", "30"]) == 1
-    assert "o.png" in _one_line_error(capsys.readouterr().err)
+    img_lit = tmp_path / "lit.exr"
+    lit = torch.full((3, 16, 16), 0.5)
+    lit[:, 8, 8] = 1e5
+    write_exr(img_lit, lit, pixel_type="float")
+    (tmp_path / "taken.png").mkdir()  # found only when the PNG is written: after the render
+    for source, out, words in ((img, tmp_path / "no" / "such" / "dir" / "o.png", "no folder"),
+                               (img_lit, tmp_path / "taken.png", "cannot write PNG file")):
+        assert main(["render", str(source), str(out), "--fov", "30", "--max-wavelengths", "2"]) == 1
+        line = _one_line_error(capsys.readouterr().err.split("\r")[-1])  # after the PSF's progress bar
+        # a file-system problem, not "internal error: ... please report it"
+        assert line.startswith("torchglare render: error:") and out.name in line and words in line, line
+
+
+def test_render_checks_its_outputs_before_the_work(tmp_path, capsys, monkeypatch):
+    import torchglare.render
+
+    img = tmp_path / "in.exr"
+    write_exr(img, torch.full((3, 16, 16), 0.5))
+    monkeypatch.setattr(torchglare.render, "run_glare", lambda *a, **k: pytest.fail("rendered before the check"))
+    assert main(["render", str(img), str(tmp_path / "o.jpg"), "--fov", "30"]) == 2  # PNG bytes under .jpg before
+    assert "OUT must be a .png file" in _one_line_error(capsys.readouterr().err)
+    assert main(["render", str(img), str(tmp_path / "o.png"), "--exr", str(tmp_path / "h.png"), "--fov", "30"]) == 2
+    assert "--exr must be a .exr file" in _one_line_error(capsys.readouterr().err)
+    assert not list(tmp_path.glob("o.*"))
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["demo", "--help"], ["render", "--help"], ["psf", "--help"], ["--version"]])

@@ -7,7 +7,7 @@ import os
 import kornia.io
 import torch
 
-from ..errors import TorchglareError
+from ..errors import PngError
 from .atomic import atomic_path
 
 __all__ = ["write_png"]
@@ -28,7 +28,7 @@ def write_png(path: str | os.PathLike, image: torch.Tensor, *, bits: int = 8) ->
 
     Raises:
         ValueError: for a bad ``image`` (shape, dtype, NaN) or ``bits``.
-        TorchglareError: when the file cannot be written (the cause is in the message).
+        PngError (an OSError): when the file cannot be written (the cause is in the message).
     """
     if bits not in (8, 16) or isinstance(bits, bool):
         raise ValueError(f"bits must be 8 or 16, got {bits!r}")
@@ -47,4 +47,4 @@ def write_png(path: str | os.PathLike, image: torch.Tensor, *, bits: int = 8) ->
         with atomic_path(path, suffix=".png") as tmp:
             kornia.io.write_image(tmp, codes)
     except Exception as e:  # kornia-rs raises bare Exception; OSError for folders
-        raise TorchglareError(f"cannot write PNG file '{path}': {type(e).__name__}: {e}") from None
+        raise PngError(f"cannot write PNG file '{path}': {type(e).__name__}: {e}") from None
