@@ -191,6 +191,9 @@ def psf(args) -> int:
     from .errors import ParameterError
     from .io import write_exr, write_png
 
+    _check_output(Path(args.output), ".exr", "OUT")
+    if args.png:
+        _check_output(Path(args.png), ".png", "--png")
     eye = _eye(args, args.pupil_radius)
     m = max(3, round(args.size / args.pitch)) | 1  # odd: the centre on a pixel
     out = optics.Grid(m, m * args.pitch)

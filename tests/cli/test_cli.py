@@ -169,6 +169,10 @@ def test_render_checks_its_outputs_before_the_work(tmp_path, capsys, monkeypatch
     assert main(["render", str(img), str(tmp_path / "o.png"), "--exr", str(tmp_path / "h.png"), "--fov", "30"]) == 2
     assert "--exr must be a .exr file" in _one_line_error(capsys.readouterr().err)
     assert not list(tmp_path.glob("o.*"))
+    assert main(["psf", str(tmp_path / "k.png"), "--pupil-radius", "1e-3"]) == 2  # the kernel is an EXR
+    assert "OUT must be a .exr file" in _one_line_error(capsys.readouterr().err)
+    assert main(["psf", str(tmp_path / "k.exr"), "--png", str(tmp_path / "none" / "k.png")]) == 1
+    assert "no folder" in _one_line_error(capsys.readouterr().err) and not (tmp_path / "k.exr").exists()
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["demo", "--help"], ["render", "--help"], ["psf", "--help"], ["--version"]])
