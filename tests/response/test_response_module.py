@@ -162,6 +162,15 @@ def test_module_bad_input():
         module(lms, bad_rod)
     with pytest.raises(ValueError, match="background"):
         module(lms, rod, torch.tensor(math.nan))
+    # finite but beyond what float32 brightness holds: was a silent NaN (L/L₁ overflowed, inf − inf in Eq. 18)
+    huge = lms.clone()
+    huge[0, 0, 1, 1] = 1e38
+    with pytest.raises(ValueError, match=r"lms reaches 1e\+38 cd/m²; torch.float32 luminance must be at most 3.4e\+30"):
+        module(huge, rod)
+    edge = lms.clone()
+    edge[0, :, 1, 1] = 3e30
+    assert torch.isfinite(module(edge, rod.clone().fill_(3e30))).all()
+    assert torch.isfinite(module(huge.double(), rod.double())).all()  # float64 holds it
     with pytest.raises(ValueError, match="image contains NaN"):
         module.forward_rgb(bad)
     swapped = GlareResponse(ref_black=100.0, ref_white=1.0)

@@ -23,10 +23,11 @@ def check_photoreceptor(photoreceptor: str) -> str:
 
 
 def check_luminance(name: str, x, check_finite: bool) -> None:
-    """Raise ``ShapeError`` unless ``x`` is a floating tensor, ``ParameterError`` if it holds NaN or inf.
+    """Raise ``ShapeError`` unless ``x`` is a floating tensor, ``ParameterError`` if it holds NaN or inf,
+    or values above :func:`max_luminance` (finite, but Eq. 16's ratios to the first level overflow).
 
-    The finiteness test is one reduction (``aminmax`` propagates NaN and keeps ±inf) and one
-    host synchronisation; ``check_finite=False`` skips it.
+    The test is one reduction (``aminmax`` propagates NaN and keeps ±inf) and one host
+    synchronisation; ``check_finite=False`` skips it.
     """
     if not isinstance(x, torch.Tensor):
         raise ShapeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
@@ -39,6 +40,18 @@ def check_luminance(name: str, x, check_finite: bool) -> None:
                 f"{name} contains NaN or inf; luminance must be finite "
                 "(pass check_finite=False to skip this check inside training loops)"
             )
+        top = max_luminance(x.dtype)
+        if float(hi) > top:
+            raise ParameterError(
+                f"{name} reaches {float(hi):.3g} cd/m²; {x.dtype} luminance must be at most {top:.3g} cd/m² "
+                "(its brightness overflows beyond; the sun's disc is about 1.6e9 cd/m²)"
+            )
+
+
+def max_luminance(dtype: torch.dtype) -> float:
+    """The largest luminance the response takes in ``dtype``: 1e-8 of its largest finite value, so that
+    ``L / L₁`` (L₁ of rods: 0.0014 cd/m²) stays finite for sensitivities up to 10⁵."""
+    return float(torch.finfo(dtype).max) * 1e-8
 
 
 def check_scalar_or_tensor(name: str, x, check_finite: bool) -> None:
