@@ -473,8 +473,9 @@ class Glare(nn.Module):
         t0 = time.perf_counter()
         scaled = image * self.exposure if self.exposure != 1.0 else image
         # the response's (4, 3) RGB → L, M, S, rod matrix (rgb_to_stimulus, held: not rebuilt per call) and
-        # luminance_of's row for Y, as two products: CPU matmul of a (5, 3) matrix by a 1080p frame is
-        # 7× slower than the (4, 3) and (1, 3) ones together (9.8 against 2.1 ms)
+        # luminance_of's row for Y, as two products: on a 1080p frame the CPU matmul of the stacked (5, 3)
+        # matrix took 9.5 ms in a process that had not called torch.set_num_threads (3.4 ms in one that
+        # had); the (4, 3) and (1, 3) ones take 4.3 ms together either way
         import colour
 
         row = torch.as_tensor(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ[1], dtype=scaled.dtype, device=scaled.device)
