@@ -101,7 +101,33 @@ def test_backward_with_and_without_graph_agree(photoreceptor, dtype):
     lum = torch.cat([torch.tensor([-2.0, 0.0]), torch.logspace(-8, 12, 2001)]).to(dtype).requires_grad_()
     (fast,) = torch.autograd.grad(brightness(lum, photoreceptor).sum(), lum)
     (graph,) = torch.autograd.grad(brightness(lum, photoreceptor).sum(), lum, create_graph=True)
-    torch.testing.assert_close(fast, graph.detach(), rtol=4 * torch.finfo(dtype).eps, atol=0)
+    # the fast form takes the linear and Weber pieces' slopes from the fitted piece's expression at its
+    # ends, which the fit's C¹ constraints make 1/L₁ and w/L to 2e-15 relative
+    torch.testing.assert_close(fast, graph.detach(), rtol=4 * torch.finfo(dtype).eps + 2e-15, atol=0)
+    assert fast[0] == 0  # a negative luminance: B = 0
+
+
+@pytest.mark.parametrize("photoreceptor", ["cone", "rod"])
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_blockwise_backward_shortcuts(photoreceptor, dtype):
+    """A frame of cache-sized blocks: one all below L₁, one all on the Weber branch, one mixed with
+    negatives and one NaN. Each block's shortcut gives the differentiable form's slope; the NaN stays NaN."""
+    from torchglare.response.brightness import _CHUNK, _slope
+
+    fit = BRIGHTNESS_FITS[photoreceptor]
+    g = torch.Generator().manual_seed(5)
+    low = torch.rand(_CHUNK, generator=g, dtype=torch.float64) * fit.level_one
+    weber = fit.weber_luminance * torch.exp(torch.rand(_CHUNK, generator=g, dtype=torch.float64) * 20)
+    mixed = torch.exp(torch.empty(_CHUNK, dtype=torch.float64).uniform_(-12, 12, generator=g))
+    mixed[::7] *= -1
+    mixed[3] = math.nan
+    lum = torch.cat([low, weber, mixed]).to(dtype).requires_grad_()
+    (fast,) = torch.autograd.grad(brightness(lum, photoreceptor, check_finite=False).sum(), lum)
+    ref = _slope(lum.detach(), fit)
+    assert torch.equal(fast[:_CHUNK], torch.full_like(low, 1 / fit.level_one, dtype=dtype))
+    finite = ~torch.isnan(lum.detach())
+    torch.testing.assert_close(fast[finite], ref[finite], rtol=8 * torch.finfo(dtype).eps + 2e-15, atol=0)
+    assert bool(torch.isnan(fast[2 * _CHUNK + 3])) and bool((fast[2 * _CHUNK::7] == 0).all())
 
 
 def test_recursion_is_not_the_ode():

@@ -245,18 +245,34 @@ def _slope(x: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
     return torch.where(x < 0, 0.0, slope)
 
 
-def _slope_inplace(x: torch.Tensor, fit: BrightnessFit) -> torch.Tensor:
-    """:func:`_slope` with few temporaries, for a backward pass that builds no graph (consumes x)."""
+def _slope_inplace(x: torch.Tensor, fit: BrightnessFit, block: bool = False) -> torch.Tensor:
+    """:func:`_slope` with few temporaries, for a backward pass that builds no graph (consumes x).
+
+    The fitted piece's ``L·dB/dL = R + s·R′·2/s_W`` is 1 at ``s = 0`` and ``w`` at ``s_W`` (the fit's C¹
+    constraints, to 2e-15), so with ``s`` clamped into ``[0, s_W]`` one expression gives the linear piece
+    (``1/L₁``), the fitted one and the Weber one (``w/L``); only negatives (B = 0) are zeroed. ``block``
+    (a cache-sized block, :func:`_blockwise`): its range (one ``aminmax``) skips the zeroing when nothing
+    is negative and takes a whole block below ``L₁`` or above ``L_W`` in one or two passes.
+    """
     span, poly = fit.span, fit.poly
     dpoly = tuple(k * c for k, c in enumerate(poly))[1:]
-    negative = x < 0
+    negative = None
+    if block:
+        low, high = (float(v) for v in torch.aminmax(x))
+        if low >= 0 and high <= fit.level_one:
+            return x.fill_(1.0 / fit.level_one)
+        if low >= fit.weber_luminance:
+            return x.reciprocal_().mul_(fit.slope)
+        if low < 0 or low != low:  # negatives, or NaN (kept as NaN by the passes below)
+            negative = x < 0
+    else:
+        negative = x < 0
     s = (x * (1.0 / fit.level_one)).clamp_min_(1.0).log_()
-    low, weber = s == 0, s >= span  # s = 0 exactly where x ≤ L₁
     t = s.clamp_max_(span).mul_(2.0 / span).sub_(1.0)
     acc = _horner_into(torch.empty_like(t), t, poly)
     per_log = acc.addcmul_(t + 1.0, _horner_into(torch.empty_like(t), t, dpoly))  # R + s·R′·2/s_W
-    per_log.masked_fill_(weber, fit.slope).div_(x.clamp_min_(fit.level_one))
-    return per_log.masked_fill_(low, 1.0 / fit.level_one).masked_fill_(negative, 0.0)
+    per_log.div_(x.clamp_min_(fit.level_one))
+    return per_log if negative is None else per_log.masked_fill_(negative, 0.0)
 
 
 class _Brightness(torch.autograd.Function):
@@ -293,7 +309,7 @@ class _Brightness(torch.autograd.Function):
         if torch.is_grad_enabled():  # create_graph=True: keep the derivative differentiable
             gx = grad * _slope(x, ctx.fit)
         else:
-            gx = _blockwise(x, lambda part, block: _slope_inplace(part, ctx.fit)).mul_(grad)
+            gx = _blockwise(x, lambda part, block: _slope_inplace(part, ctx.fit, block)).mul_(grad)
         g_lum = g_scale = g_offset = None
         if ctx.needs_input_grad[0]:
             g_lum = (gx if scale is None else gx * scale).sum_to_size(luminance.shape)
