@@ -12,6 +12,7 @@ from ..validation import choice
 from ..colorimetry import lms_to_rgb_matrix
 from ..pipeline.point_sources import POINT_SIZE, PointSources
 from ..pipeline.sources import add_glare, clamp_unit
+from ..pipeline.source_weight import source_ramp
 from ..response import DEFAULT_ENCODING, ENCODINGS, glare_response, resolve_encoding
 from ..response.colour import mix_channels
 from ..response.srgb_table import srgb_curve
@@ -147,8 +148,11 @@ def apply_glare(
        (:func:`source_weight`, a smoothstep) from 0 at ``r = source_threshold`` to 1 at ``r = 1``
        (clipped highlights, whose true luminance the picture lost, are light sources), and its
        dependence on the pixel is in the graph (``source_gradient=False`` holds it fixed instead);
-       HDR: pixels with ``r ≥ source_threshold`` are sources (weight 1, a step: the gradient is
-       exact everywhere but on the threshold itself).
+       HDR: pixels with ``r ≥ source_threshold`` are sources (weight 1) and the weight rises to it from
+       0 at ``source_threshold / 4``, smoothly in ``ln r``
+       (:func:`~torchglare.pipeline.source_weight.source_ramp`, as ``Glare``'s sources: a step turned a
+       noisy gradient through the threshold into single white and dark pixels), in the graph unless
+       ``source_gradient=False``.
     3. ``glared = kernels ⊛ (w · source_gain · stimulus) + (1 − w) · stimulus``: zero-padded FFT
        convolution (:func:`~torchglare.pipeline.fft_convolve`), each channel's total kept but for
        the kernels' ``outside`` fractions and the light that leaves the picture. Pixels more than
@@ -188,7 +192,7 @@ def apply_glare(
         matrices: the ``(4, 3)`` RGB → stimulus and ``(3, 3)`` LMS → RGB matrices, if held by the caller.
         check_finite: refuse NaN/inf and (LDR) values outside [0, 1] by more than
             :data:`LDR_TOLERANCE` with a ``ValueError`` naming the likely cause; ``False`` skips it.
-        source_gradient: let the gradient flow through the LDR source weight (the true derivative).
+        source_gradient: let the gradient flow through the source weight (the true derivative).
         gamut: ``"keep"`` or ``"desaturate"`` out-of-gamut glare of ``output="hdr"`` (step 4).
         sources: ``"points"`` (default): each compact highlight (at most ``point_size`` pixels on a side)
             keeps its shape and gets the whole pattern of a point carrying its light around it
@@ -236,8 +240,8 @@ def apply_glare(
         cd = linear.mul_(white) if not (linear.requires_grad or white.requires_grad) else linear * white
     else:
         cd = x * float(exposure) if exposure != 1.0 else x
-        with torch.no_grad():
-            w = (cd.amax(dim=-3, keepdim=True) >= threshold * white).to(work)
+        r = cd.amax(dim=-3, keepdim=True)
+        w = source_ramp(r if source_gradient else r.detach(), threshold * white)
     stim = mix_channels(to_stim, cd)
     glared = add_glare(stim, kernels[..., :channels, :, :], w, gain=_per_sample(source_gain, x, "source_gain"),
                        far_round_off=False, points=_points(stim, w, sources, point_size))

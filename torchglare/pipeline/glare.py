@@ -30,6 +30,7 @@ from .reference_white import dark_black, fall_off_white, saturation_white
 from .plan_memo import LUMINANCE_STEP, PlanMemo, level
 from .point_sources import POINT_SIZE, PointSources
 from .sources import add_glare, clamp_unit
+from .source_weight import SOURCE_RAMP, source_ramp
 from .strided_sample import strided_sample
 
 __all__ = ["Glare", "glare", "GlareInfo", "luminance_of", "quantised_pupil_radius", "PUPIL_STEP"]
@@ -144,6 +145,7 @@ def glare(
     depiction: str = "physical",
     sources: str = "pixels",
     point_size: int = POINT_SIZE,
+    source_ramp: float | None = SOURCE_RAMP,
 ) -> torch.Tensor:
     """Functional twin of :class:`Glare` (the same settings; ``psf`` and ``threshold`` as in
     :meth:`Glare.forward`; ``learnable`` is the module's alone): display RGB of ``image`` with glare.
@@ -165,21 +167,26 @@ class Glare(nn.Module):
     1. The image becomes cone (L, M, S) and rod stimulus (:func:`torchglare.response.rgb_to_stimulus`).
     2. The eye adapts to the geometric mean luminance (the pupil follows it unless an ``eye`` is
        given); pixels bright enough for their glare to exceed the background's threshold are the
-       sources (:func:`torchglare.spectral.plan.glare_threshold`).
+       sources (:func:`torchglare.spectral.plan.glare_threshold`), and below that threshold a pixel's
+       weight as a source falls smoothly to 0 at a quarter of it
+       (:func:`~torchglare.pipeline.source_weight.source_ramp`: a step turned the noise of a gradient
+       through the threshold into single white and dark pixels).
     3. The brightest source sets the plan (:func:`~torchglare.spectral.plan_glare`: window, pixel
        pitch ``(f/n)·tan(fov/W)``, pupil grid, wavelengths, photoreceptors) and the spectral PSF is
        computed once (cached on disk and in this module). Where the glare is seen beyond that
        window — a capped window, or many bright pixels together (their summed far field reaches
        farther than one pixel's) — the kernels are continued by the smooth ensemble-mean tail
        (:func:`~torchglare.spectral.tail.extend_psf`), at most ``2·max(H, W) − 1`` pixels wide.
-    4. The sources are convolved with the energy-normalised L, M, S and rod kernels (zero-padded FFT
-       convolution, nothing wraps around) and the rest of the image is added back unchanged: each
-       channel's total equals the input's minus ``outside`` × the sources' light.
+    4. The sources (each pixel's light times its weight) are convolved with the energy-normalised L,
+       M, S and rod kernels (zero-padded FFT convolution, nothing wraps around) and the rest of the
+       image is added back unchanged: each channel's total equals the input's minus ``outside`` × the
+       sources' light.
     5. :func:`~torchglare.response.glare_response` maps the stimulus to display RGB (Eq. 16–18) with the
        settings held by :attr:`response` (a :class:`~torchglare.response.GlareResponse`) and the call's
        reference white.
 
-    Differentiable with respect to the image (the source mask and plan are held fixed for a call)
+    Differentiable with respect to the image (through the source weight too; the plan and threshold
+    are held fixed for a call)
     and to the response's parameters. Picklable; no global state. ``forward`` returns the display
     image; :meth:`forward_info` also returns what the call did (:class:`GlareInfo`: plan, PSF,
     sources, reference white, timings, stimulus). A call changes no state a second call sees except
@@ -229,6 +236,9 @@ class Glare(nn.Module):
             light around it, as the paper places its patterns around the lights (Sec. 7.3); the same
             light per channel, the needles not averaged over the source's width).
         point_size: the largest side, in pixels, of a source drawn as a point (``sources="points"``).
+        source_ramp: the factor below the threshold where a pixel's source weight starts to rise
+            (:func:`~torchglare.pipeline.source_weight.source_ramp`, default 4); ``None``: the step at
+            the threshold (sources 1, the rest 0).
 
     Shape:
         - Input: ``(B, 3, H, W)`` or ``(3, H, W)``, linear RGB (× ``exposure`` in cd/m²).
@@ -244,6 +254,10 @@ class Glare(nn.Module):
         if isinstance(s.point_size, bool) or not isinstance(s.point_size, int) or not 1 <= s.point_size <= 4096:
             raise ParameterError(f"point_size must be a number of pixels in [1, 4096], got {s.point_size!r}")
         self.point_size = s.point_size
+        if s.source_ramp is not None and not (isinstance(s.source_ramp, numbers.Real) and not isinstance(s.source_ramp, bool)
+                                              and 1 < s.source_ramp < math.inf):
+            raise ParameterError(f"source_ramp must be a finite factor > 1 or None (a step), got {s.source_ramp!r}")
+        self.source_ramp = None if s.source_ramp is None else float(s.source_ramp)
         self.field_of_view = _angle(s.field_of_view)
         if not (isinstance(s.exposure, numbers.Real) and math.isfinite(s.exposure) and s.exposure > 0):
             raise ParameterError(f"exposure must be a positive, finite factor, got {s.exposure!r}")
@@ -480,16 +494,17 @@ class Glare(nn.Module):
 
         row = torch.as_tensor(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ[1], dtype=scaled.dtype, device=scaled.device)
         stim = mix_channels(self.response.rgb_to_stimulus.to(dtype=scaled.dtype, device=scaled.device), scaled)
-        y = mix_channels(row[None], scaled.detach())
+        y_graph = mix_channels(row[None], scaled)  # in the graph where the image is: the source weight's gradient
+        y = y_graph.detach()
         adaptation = float(y.clamp_min(1e-6).log_().mean().exp())
         eye = self._adapted_eye(adaptation)
         if threshold is None:
             threshold = self._threshold(image, adaptation, eye)
         # the sources, their count and their light in pixels of the brightest (Glare._equivalent_pixels), once
         peak = float(y.max())
-        mask = (y >= threshold).to(stim.dtype)
-        n_src = int(mask.sum())
-        equivalent = self._equivalent_pixels(y, threshold, mask, peak) if n_src else 0.0
+        hard = (y >= threshold).to(stim.dtype)
+        n_src = int(hard.sum())
+        equivalent = self._equivalent_pixels(y, threshold, hard, peak) if n_src else 0.0
         plan = None
         if psf is None:
             plan = self._plan(image, y, adaptation, eye, threshold, peak, equivalent)
@@ -503,9 +518,10 @@ class Glare(nn.Module):
         if psf is not None and n_src:
             if self.sources == "points":
                 points = PointSources(y, threshold, self.point_size)
+            mask = hard if self.source_ramp is None else source_ramp(y_graph, threshold, self.source_ramp)
             glared = add_glare(stim, psf, mask, cache=self.plans.kernels, points=points)
         else:
-            glared = stim
+            glared, mask = stim, hard
         t["convolve"] = time.perf_counter() - t2
         t3 = time.perf_counter()
         r = self.response
