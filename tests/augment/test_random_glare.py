@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 from kornia.augmentation import AugmentationSequential, RandomAffine, RandomHorizontalFlip
@@ -193,10 +195,25 @@ def test_hdr_output_conserves_each_channel_minus_outside(tiny_bank):
     lms_in, lms_out = to_lms(x), to_lms(out)
     gain = aug._params["source_gain"].double()
     outside = tiny_bank.outside[aug._params["psf_index"], :3].double()
-    source = lms_in[:, :, 15, 15]
+    # the source's weight: max_c = 2500 cd/m² against the threshold 10 × 100 cd/m², inside the ramp (1000 … 4000)
+    w = _smoothstep(math.log(2500.0 / 1000.0) / math.log(4.0))
+    source = w * lms_in[:, :, 15, 15]
     expected = lms_in.sum((-2, -1)) - source + gain[:, None] * source * (1 - outside)
     assert torch.allclose(lms_out.sum((-2, -1)), expected, rtol=1e-6)
     assert bool((outside > 1e-3).all())  # the test can tell outside from nothing
+    whole = x.clone()
+    whole[:, :, 15, 15] *= 1.7  # 4250 cd/m²: a whole source
+    out = RandomGlare(tiny_bank, p=1.0, mode="hdr", output="hdr", exposure=0.5, source_gain=(3.0, 30.0),
+                      source_threshold=10.0)(whole, params=aug._params)
+    lms_in = to_lms(whole)
+    source = lms_in[:, :, 15, 15]
+    expected = lms_in.sum((-2, -1)) - source + gain[:, None] * source * (1 - outside)
+    assert torch.allclose(to_lms(out).sum((-2, -1)), expected, rtol=1e-6)
+
+
+def _smoothstep(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3 - 2 * s)
 
 
 def test_hdr_display_output(tiny_bank):

@@ -142,22 +142,23 @@ def test_a_noisy_gradient_through_the_threshold_keeps_its_noise(ramp):
     relative values read as cd/m², MtTamWest.exr): with a hard split every pixel just above the
     threshold kept its kernel's centre share of its light (0.57 here, 0.22 in that photograph) and
     its neighbour below kept all of it, a band of white and dark single pixels (here the output's
-    pixel noise 2.8× the input's on the band t/1.5 … 1.5t). The source weight's ramp carries the
-    noise over at most at its own size (0.55×)."""
+    pixel noise 3.2× the input's on the band t/1.5 … 1.5t). The source weight's ramp (t … 4t) carries
+    the noise over at most at its own size (0.89× there, 0.65× on t/1.5 … 5t)."""
     g = Glare(math.radians(20), eye=Eye(3e-3), max_wavelengths=4, max_window=15, max_pupil_size=512, ref_white=20.0,
               progress=False, **({} if ramp else dict(source_ramp=None)))  # None: the step this test would catch
     gen = torch.Generator().manual_seed(1)
     h, w = 64, 192
-    sky = torch.logspace(-1.5, 1.0, w, dtype=torch.float64).expand(h, w)
+    sky = torch.logspace(-1.5, 2.0, w, dtype=torch.float64).expand(h, w)
     img = (sky * (1 + 0.02 * torch.randn(h, w, generator=gen, dtype=torch.float64)))[None, None].expand(1, 3, h, w)
     out, info = g.forward_info(img.contiguous())
     t = info.threshold
-    band = (sky[0] > t / 1.5) & (sky[0] < t * 1.5)
-    assert int(band.sum()) > 20, "the threshold must fall inside the gradient"
-    cols = band[2:-2]
-    noise_in = _pixel_noise(rgb_to_stimulus(img)[0][0, 1])[:, cols].std()
-    noise_out = _pixel_noise(info.stimulus[0, 1])[:, cols].std()
+    noise_in, noise_out = _pixel_noise(rgb_to_stimulus(img)[0][0, 1]), _pixel_noise(info.stimulus[0, 1])
+    ratios = []
+    for lo, hi in ((1 / 1.5, 1.5), (1 / 1.5, 5.0)):
+        cols = ((sky[0] > t * lo) & (sky[0] < t * hi))[2:-2]
+        assert int(cols.sum()) > 15, "the threshold and the ramp must fall inside the gradient"
+        ratios.append(float(noise_out[:, cols].std() / noise_in[:, cols].std()))
     if ramp:
-        assert 0.3 < float(noise_out / noise_in) < 1.2
+        assert all(0.3 < r < 1.2 for r in ratios), ratios
     else:
-        assert float(noise_out / noise_in) > 2
+        assert ratios[0] > 2, ratios

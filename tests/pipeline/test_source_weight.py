@@ -13,11 +13,13 @@ def _smoothstep(s: float) -> float:
 
 def test_weight_against_the_formula_and_its_ends():
     t = 0.37
-    lum = torch.tensor([-1.0, 0.0, t / 8, t / SOURCE_RAMP, t / 2, t / 1.3, t, 2 * t, 1e9], dtype=torch.float64)
+    lum = torch.tensor([-1.0, 0.0, t / 8, t / 1.01, t, 1.3 * t, 2 * t, SOURCE_RAMP * t, 2 * SOURCE_RAMP * t, 1e9],
+                       dtype=torch.float64)
     w = source_ramp(lum.clone(), t)
-    expected = [_smoothstep(math.log(max(v * SOURCE_RAMP / t, 1.0)) / math.log(SOURCE_RAMP)) for v in lum.tolist()]
+    expected = [_smoothstep(math.log(max(v / t, 1.0)) / math.log(SOURCE_RAMP)) for v in lum.tolist()]
     assert torch.allclose(w, torch.tensor(expected, dtype=torch.float64), rtol=1e-14, atol=1e-15)
-    assert w[:4].eq(0).all() and w[-2:].eq(1).all() and float(w[6]) == pytest.approx(1.0, abs=1e-15)
+    assert w[:5].eq(0).all() and w[-2:].eq(1).all() and float(w[7]) == pytest.approx(1.0, abs=1e-15)
+    assert float(w[6]) == pytest.approx(0.5, abs=1e-12)  # 2t is halfway in ln L for the default ramp of 4
     assert bool((w.diff() >= 0).all())
 
 
@@ -32,11 +34,11 @@ def test_in_place_and_graph_paths_agree_and_the_gradient_is_c1(dtype):
     assert torch.equal(lum, lum.clone())  # the caller's tensor in the graph path is not written
     (g,) = torch.autograd.grad(slow.sum(), x)
     # C¹: the derivative is zero at both ends of the ramp and continuous in between
-    ends = (lum <= t / SOURCE_RAMP) | (lum >= t)
+    ends = (lum <= t) | (lum >= SOURCE_RAMP * t)
     assert g[ends].abs().max() <= 1e-6 * g.max()
     assert float((g.diff().abs() / g.max()).max()) < 0.02  # a jump would be of the order of 1
     if dtype == torch.float64:
-        y = torch.tensor([t / 3, t / 2, 0.9 * t], dtype=dtype, requires_grad=True)
+        y = torch.tensor([1.1 * t, 2 * t, 3.5 * t], dtype=dtype, requires_grad=True)
         assert torch.autograd.gradcheck(lambda v: source_ramp(v, t), (y,))
 
 

@@ -148,8 +148,7 @@ def apply_glare(
        (:func:`source_weight`, a smoothstep) from 0 at ``r = source_threshold`` to 1 at ``r = 1``
        (clipped highlights, whose true luminance the picture lost, are light sources), and its
        dependence on the pixel is in the graph (``source_gradient=False`` holds it fixed instead);
-       HDR: pixels with ``r ≥ source_threshold`` are sources (weight 1) and the weight rises to it from
-       0 at ``source_threshold / 4``, smoothly in ``ln r``
+       HDR: the weight rises from 0 at ``r = source_threshold`` to 1 at 4× it, smoothly in ``ln r``
        (:func:`~torchglare.pipeline.source_weight.source_ramp`, as ``Glare``'s sources: a step turned a
        noisy gradient through the threshold into single white and dark pixels), in the graph unless
        ``source_gradient=False``.

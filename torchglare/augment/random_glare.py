@@ -48,8 +48,8 @@ class RandomGlare(IntensityAugmentationBase2D):
     ``source_gain``               LDR (10, 1000), log;   factor on the sources' light (LDR: the lost luminance
                                   HDR 1                  of clipped highlights)
     ``source_threshold``          LDR (0.85, 0.95);      relative level where sources begin (LDR: ramp up to
-                                  HDR 1                  1.0; HDR: whole from ``max_c ≥ t·white_luminance``,
-                                                         ramp from a quarter of it)
+                                  HDR 1                  1.0; HDR: from ``max_c = t·white_luminance``, ramp
+                                                         up to 4× it)
     ``white_luminance``           100 cd/m², log         what display white stands for (LDR input, outputs)
     ``k_cone``, ``k_rod``         1, log                 sensitivities of Eq. 16 (``response="brightness"``)
     ``ref_white_scale``           1, log                 reference white ÷ ``white_luminance``

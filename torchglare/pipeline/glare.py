@@ -167,8 +167,8 @@ class Glare(nn.Module):
     1. The image becomes cone (L, M, S) and rod stimulus (:func:`torchglare.response.rgb_to_stimulus`).
     2. The eye adapts to the geometric mean luminance (the pupil follows it unless an ``eye`` is
        given); pixels bright enough for their glare to exceed the background's threshold are the
-       sources (:func:`torchglare.spectral.plan.glare_threshold`), and below that threshold a pixel's
-       weight as a source falls smoothly to 0 at a quarter of it
+       sources (:func:`torchglare.spectral.plan.glare_threshold`); a pixel's weight as a source rises
+       smoothly from 0 at that threshold to 1 at 4× it
        (:func:`~torchglare.pipeline.source_weight.source_ramp`: a step turned the noise of a gradient
        through the threshold into single white and dark pixels).
     3. The brightest source sets the plan (:func:`~torchglare.spectral.plan_glare`: window, pixel
@@ -236,9 +236,9 @@ class Glare(nn.Module):
             light around it, as the paper places its patterns around the lights (Sec. 7.3); the same
             light per channel, the needles not averaged over the source's width).
         point_size: the largest side, in pixels, of a source drawn as a point (``sources="points"``).
-        source_ramp: the factor below the threshold where a pixel's source weight starts to rise
-            (:func:`~torchglare.pipeline.source_weight.source_ramp`, default 4); ``None``: the step at
-            the threshold (sources 1, the rest 0).
+        source_ramp: the factor above the threshold where a pixel's source weight, rising from 0 at
+            the threshold, reaches 1 (:func:`~torchglare.pipeline.source_weight.source_ramp`, default 4);
+            ``None``: the step at the threshold (sources 1, the rest 0).
 
     Shape:
         - Input: ``(B, 3, H, W)`` or ``(3, H, W)``, linear RGB (× ``exposure`` in cd/m²).

@@ -5,18 +5,18 @@ is discontinuous: a pixel just above ``t`` keeps only the kernel's centre share 
 3.3 mm night pupil over 2-arcmin pixels), its neighbour just below keeps all of it and receives light
 besides. Where ``t`` falls inside a smooth, noisy gradient (a photograph's sky) that turns the noise
 into a band of white and dark single pixels. The weight therefore rises smoothly in ``ln L`` over a
-factor ``ramp`` below the threshold,
+factor ``ramp`` above the threshold,
 
-    w(L) = smoothstep(ln(L·ramp/t) / ln ramp),   smoothstep(s) = s²(3 − 2s) on s clamped to [0, 1],
+    w(L) = smoothstep(ln(L/t) / ln ramp),   smoothstep(s) = s²(3 − 2s) on s clamped to [0, 1],
 
-0 up to ``t/ramp``, 1 from ``t`` on (to rounding: every pixel whose glare can be seen is a whole source,
-as before).
-A pixel's own output ``L·(1 − w·(1 − k_c))`` then changes with its luminance at the rate
+0 up to ``t`` (nothing below the threshold is spread, as before), 1 from ``ramp·t`` on (to
+rounding). A pixel's own output ``L·(1 − w·(1 − k_c))`` then changes with its luminance at the rate
 ``1 − (1 − k_c)·(w + L·w′)``, where ``max(w + L·w′) = 1.70`` for the default ``ramp = 4``: a step
 of noise is carried over at −0.33 to 1 times its size for kernel centre shares ``k_c ≥ 0.22`` (the
 hard split: a jump of ``1 − k_c`` of the pixel's light, 0.78 of it). A wider ramp is smoother
-(``ramp = 10``: −0.04 to 1) but reaches into ordinary backgrounds, whose threshold lies about 10×
-above the adaptation luminance; the weight is C¹, so gradients through it are continuous.
+(``ramp = 10``: −0.04 to 1) but holds back more of the glare of pixels a few times the threshold.
+The ramp lies above the threshold, not below: below it, it spread (blurred) surfaces whose glare
+cannot be seen, such as a candle's lit wax. The weight is C¹, so gradients through it are continuous.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import torch
 __all__ = ["SOURCE_RAMP", "source_ramp"]
 
 SOURCE_RAMP = 4.0
-"""The factor below the glare threshold over which the source weight rises from 0 to 1."""
+"""The factor above the glare threshold over which the source weight rises from 0 to 1."""
 
 
 def source_ramp(luminance: torch.Tensor, threshold, ramp: float = SOURCE_RAMP) -> torch.Tensor:
@@ -39,7 +39,7 @@ def source_ramp(luminance: torch.Tensor, threshold, ramp: float = SOURCE_RAMP) -
         luminance: photopic luminance, cd/m² (any shape).
         threshold: the glare threshold ``t`` > 0, cd/m² (a number, or a tensor broadcasting against
             ``luminance``: one per image).
-        ramp: the factor below ``t`` where the weight starts, > 1.
+        ramp: the factor above ``t`` where the weight reaches 1, > 1.
 
     Shape:
         Output like ``luminance``.
@@ -49,9 +49,9 @@ def source_ramp(luminance: torch.Tensor, threshold, ramp: float = SOURCE_RAMP) -
     if not ramp > 1:
         raise ValueError(f"ramp must be > 1, got {ramp!r}")
     inv = 1.0 / math.log(ramp)
-    # s = ln(max(L·ramp/t, 1))/ln(ramp): exactly 0 up to t/ramp, 1 at t to rounding
+    # s = ln(max(L/t, 1))/ln(ramp): exactly 0 up to t, 1 at ramp·t to rounding
     if torch.is_grad_enabled() and (luminance.requires_grad or getattr(threshold, "requires_grad", False)):
-        s = torch.log((luminance * (ramp / threshold)).clamp_min(1.0)).mul(inv).clamp_max(1.0)
+        s = torch.log((luminance / threshold).clamp_min(1.0)).mul(inv).clamp_max(1.0)
         return s * s * (3.0 - 2.0 * s)
-    s = (luminance * (ramp / threshold)).clamp_min_(1.0).log_().mul_(inv).clamp_max_(1.0)
+    s = (luminance / threshold).clamp_min_(1.0).log_().mul_(inv).clamp_max_(1.0)
     return torch.mul(s, -2.0).add_(3.0).mul_(s).mul_(s)

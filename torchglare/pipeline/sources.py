@@ -3,9 +3,9 @@
 their display output.
 
 ``glared = kernels ⊛ (w · gain · stimulus) + (1 − w) · stimulus``: each pixel's light is split by its
-source weight ``w`` (``Glare`` and ``RandomGlare``'s HDR mode: 1 from the glare threshold on, rising
-from 0 over a factor 4 below it, :mod:`~torchglare.pipeline.source_weight`; ``RandomGlare``'s LDR mode:
-its ramp up to display white) into a part spread by the PSF and a part left in place.
+source weight ``w`` (``Glare`` and ``RandomGlare``'s HDR mode: rising from 0 at the glare threshold to
+1 at 4× it, :mod:`~torchglare.pipeline.source_weight`; ``RandomGlare``'s LDR mode: its ramp up to
+display white) into a part spread by the PSF and a part left in place.
 """
 
 from __future__ import annotations
