@@ -19,6 +19,8 @@ from .eye import Eye
 
 __all__ = ["GlareRun", "reference_white", "run_glare", "uncapped_plan", "describe_run", "timed"]
 
+RELATIVE_PEAK = 100.0  # cd/m²: a brightest pixel below this in a dim scene (exposure 1) gets a note on --exposure
+
 
 def reference_white(spec, image: torch.Tensor, exposure: float = 1.0) -> tuple[float | None, str]:
     """The ``ref_white`` for :class:`~torchglare.Glare` and a line saying where it came from.
@@ -51,6 +53,7 @@ class GlareRun:
         info: the :class:`~torchglare.pipeline.GlareInfo` of the call (plan, sources, timings).
         uncapped: the plan without the caps (``None`` when nothing glares), to say what they changed.
         timings: seconds per stage (``plan``, ``psf``, ``convolve``, ``response``).
+        peak: the image's largest luminance (× exposure), cd/m².
     """
 
     display: torch.Tensor
@@ -58,6 +61,7 @@ class GlareRun:
     info: object
     uncapped: object = None
     timings: dict = field(default_factory=dict)
+    peak: float = math.inf
 
 
 def uncapped_plan(glare, image: torch.Tensor, plan=None):
@@ -94,7 +98,10 @@ def run_glare(glare, image: torch.Tensor, *, psf=None, threshold: float | None =
     m = torch.as_tensor(lms_to_rgb_matrix(), dtype=lms.dtype, device=lms.device)
     hdr = torch.einsum("rc,chw->rhw", m, lms)
     free = uncapped_plan(glare, image, info.plan) if info.plan is not None else None
-    return GlareRun(display, hdr, info, free, dict(info.timings))
+    from .pipeline.glare import luminance_of
+
+    peak = float(luminance_of(image).max()) * glare.exposure
+    return GlareRun(display, hdr, info, free, dict(info.timings), peak)
 
 
 def _capped_lines(plan, free) -> str:
@@ -116,7 +123,12 @@ def describe_run(glare, run: GlareRun, why_white: str, timings: dict, *, indent:
     eye = glare.eye if glare.eye is not None else Eye.adapted(info.adaptation)
     lines = [f"adaptation luminance {info.adaptation:.3g} cd/m² (geometric mean); pupil radius "
              f"{eye.pupil_radius * 1e3:.2f} mm" + ("" if glare.eye is not None else " (adapted)"),
-             f"sources: {info.source_pixels} pixels at or above {info.threshold:.3g} cd/m² (where their glare can be seen)"]
+             f"sources: {info.source_pixels} pixels at or above {info.threshold:.3g} cd/m² (where their glare can be seen; "
+             f"whole sources from {(glare.source_ramp or 1.0) * info.threshold:.3g} cd/m²)"]
+    if glare.exposure == 1.0 and run.peak < RELATIVE_PEAK and info.adaptation < 1.0:
+        lines.append(f"note: the brightest pixel is {run.peak:.3g} cd/m², so the eye sees a dim scene (night vision below "
+                     f"about 0.1 cd/m²); if the file's values are relative, not cd/m², --exposure X scales them "
+                     f"(e.g. --exposure 1000 for daylight)")
     if p is None:
         lines.append("no glare: no pixel is bright enough for its glare to exceed the threshold of the background")
     else:

@@ -93,6 +93,27 @@ def test_render_quiet_with_an_adapted_eye_and_exposure(tmp_path, monkeypatch, ca
     assert (tmp_path / "out.png").stat().st_size > 100
 
 
+def test_render_notes_relative_values_of_a_dim_image(tmp_path, monkeypatch, capsys):
+    """A relative HDR file (a sky of 0.1-5, MtTamWest.exr) read as cd/m² is a night scene: the CLI says
+    so and names --exposure; with the exposure, or for a real night scene with bright lamps, it does not."""
+    monkeypatch.setenv("TORCHGLARE_CACHE", str(tmp_path / "cache"))
+    img = torch.full((3, 32, 48), 0.05)
+    img[:, 16, 24] = 5.0
+    write_exr(tmp_path / "in.exr", img, pixel_type="float")
+    common = [str(tmp_path / "in.exr"), str(tmp_path / "out.png"), "--fov", "10", "--max-wavelengths", "3",
+              "--max-window", "9", "--max-pupil-size", "512"]
+    assert main(["render", *common]) == 0
+    text = capsys.readouterr().out
+    assert "note: the brightest pixel is 5 cd/m²" in text and "--exposure X scales them" in text
+    assert "whole sources from" in text
+    assert main(["render", *common, "--exposure", "1000"]) == 0
+    assert "note:" not in capsys.readouterr().out
+    img[:, 16, 24] = 1e5  # a lamp on a dark road: cd/m² already
+    write_exr(tmp_path / "in.exr", img, pixel_type="float")
+    assert main(["render", *common]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["demo", "--size", "abc"], "WIDTHxHEIGHT"),
     (["demo", "--size", "8x8"], "16–16384"),
