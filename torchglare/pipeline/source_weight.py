@@ -49,9 +49,10 @@ def source_ramp(luminance: torch.Tensor, threshold, ramp: float = SOURCE_RAMP) -
     if not ramp > 1:
         raise ValueError(f"ramp must be > 1, got {ramp!r}")
     inv = 1.0 / math.log(ramp)
+    ratio = luminance / threshold if isinstance(threshold, torch.Tensor) else luminance * (1.0 / float(threshold))
     # s = ln(max(L/t, 1))/ln(ramp): exactly 0 up to t, 1 at ramp·t to rounding
-    if torch.is_grad_enabled() and (luminance.requires_grad or getattr(threshold, "requires_grad", False)):
-        s = torch.log((luminance / threshold).clamp_min(1.0)).mul(inv).clamp_max(1.0)
+    if torch.is_grad_enabled() and ratio.requires_grad:
+        s = torch.log(ratio.clamp_min(1.0)).mul(inv).clamp_max(1.0)
         return s * s * (3.0 - 2.0 * s)
-    s = (luminance / threshold).clamp_min_(1.0).log_().mul_(inv).clamp_max_(1.0)
+    s = ratio.clamp_min_(1.0).log_().mul_(inv).clamp_max_(1.0)
     return torch.mul(s, -2.0).add_(3.0).mul_(s).mul_(s)
