@@ -140,19 +140,6 @@ def test_on_image_fractions_against_direct_sums():
             assert torch.allclose(a[:, py, px], k[:, rows, cols].sum((-2, -1)), rtol=1e-13, atol=1e-16)
 
 
-def test_plane_dots_broadcast_like_an_elementwise_sum():
-    g = torch.Generator().manual_seed(3)
-    a = torch.rand(2, 3, 5, 7, generator=g, dtype=torch.float64, requires_grad=True)
-    b = torch.rand(3, 5, 7, generator=g, dtype=torch.float64)
-    got = ff._plane_dots(a, b)
-    assert got.shape == (2, 3)
-    assert torch.allclose(got, (a * b).sum((-2, -1)), rtol=1e-14)
-    got.sum().backward()
-    assert torch.equal(a.grad, b.expand(2, 3, 5, 7))
-    assert ff._plane_dots(a[0, 0], b[1]).shape == ()
-    assert torch.allclose(ff._plane_dots(b[None], a[:, :1]), (a[:, :1] * b).sum((-2, -1)), rtol=1e-14)
-
-
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 def test_multires_matches_the_full_resolution_convolution(dtype):
     k = _kernel(2 * W - 1)
