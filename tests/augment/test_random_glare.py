@@ -290,3 +290,14 @@ def test_support_holds_every_reachable_pixel_and_little_more():
         assert s.shape == w.shape
         assert bool((s >= dilate(w, size // 2)).all())  # every pixel a kernel reaches
         assert bool((s <= dilate(w, 5 * b - 1)).all())  # and none beyond (steps + 1)·b − 1
+
+
+def test_hdr_source_threshold_zero_makes_every_lit_pixel_a_whole_source(tiny_bank):
+    x = torch.full((1, 3, 24, 24), 2.0, dtype=torch.float64)
+    x[:, :, 12, 12] = 1e4
+    kw = dict(p=1.0, mode="hdr", output="hdr", source_gain=1.0)
+    zero = RandomGlare(tiny_bank, source_threshold=0.0, **kw)
+    out = zero(x)
+    tiny = RandomGlare(tiny_bank, source_threshold=1e-9, **kw)(x, params=zero._params)
+    assert torch.isfinite(out).all() and torch.allclose(out, tiny, rtol=1e-12, atol=0)
+    assert not torch.allclose(out[..., 0, 0], x[..., 0, 0])  # the background pixels are spread too

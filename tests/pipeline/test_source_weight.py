@@ -48,8 +48,9 @@ def test_the_caller_tensor_without_a_graph_is_consumed_only_as_documented():
     assert lum.tolist() == [1.0, 2.0]
 
 
-@pytest.mark.parametrize("kwargs, words", [(dict(threshold=0.0), "threshold must be positive"),
-                                           (dict(threshold=math.nan), "threshold must be positive"),
+@pytest.mark.parametrize("kwargs, words", [(dict(threshold=-1.0), "threshold must be non-negative"),
+                                           (dict(threshold=math.nan), "threshold must be non-negative"),
+                                           (dict(threshold=torch.tensor([1.0, -1.0])), "threshold must be non-negative"),
                                            (dict(threshold=1.0, ramp=1.0), "ramp must be > 1")])
 def test_bad_arguments_are_named(kwargs, words):
     with pytest.raises(ValueError, match=words):
@@ -64,3 +65,19 @@ def test_glare_names_a_bad_source_ramp(bad):
     with pytest.raises(ParameterError, match="source_ramp must be a finite factor > 1 or None"):
         Glare(math.radians(10), source_ramp=bad)
     assert Glare(math.radians(10)).source_ramp == SOURCE_RAMP and Glare(math.radians(10), source_ramp=None).source_ramp is None
+
+
+def test_glare_with_a_zero_threshold_takes_every_pixel_whole():
+    from torchglare import Glare
+    from torchglare.eye import Eye
+
+    img = torch.full((1, 3, 24, 24), 0.2, dtype=torch.float64)
+    img[..., 12, 12] = 1e4
+    g = Glare(math.radians(5), eye=Eye(2e-3), max_wavelengths=3, max_pupil_size=320, max_window=9, progress=False,
+              ref_white=10.0)
+    _, ramp = g.forward_info(img, threshold=0.0)
+    g.source_ramp = None
+    _, step = g.forward_info(img, threshold=0.0)
+    assert ramp.source_pixels == 24 * 24 and torch.equal(ramp.stimulus, step.stimulus)
+    assert source_ramp(torch.tensor([0.0, 1e-30, 5.0]), 0.0).tolist() == [0.0, 1.0, 1.0]
+    assert source_ramp(torch.tensor([[0.5], [5.0]]), torch.tensor([[0.0], [1.0]])).flatten().tolist()[0] == 1.0

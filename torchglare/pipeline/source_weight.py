@@ -37,19 +37,21 @@ def source_ramp(luminance: torch.Tensor, threshold, ramp: float = SOURCE_RAMP) -
 
     Args:
         luminance: photopic luminance, cd/m² (any shape).
-        threshold: the glare threshold ``t`` > 0, cd/m² (a number, or a tensor broadcasting against
-            ``luminance``: one per image).
+        threshold: the glare threshold ``t`` ≥ 0, cd/m² (a number, or a tensor broadcasting against
+            ``luminance``: one per image); 0 makes every pixel with light a whole source.
         ramp: the factor above ``t`` where the weight reaches 1, > 1.
 
     Shape:
         Output like ``luminance``.
     """
-    if not bool((torch.as_tensor(threshold) > 0).all()):
-        raise ValueError(f"threshold must be positive, got {threshold!r}")
+    if not bool((torch.as_tensor(threshold) >= 0).all()):
+        raise ValueError(f"threshold must be non-negative, got {threshold!r}")
     if not ramp > 1:
         raise ValueError(f"ramp must be > 1, got {ramp!r}")
     inv = 1.0 / math.log(ramp)
-    ratio = luminance / threshold if isinstance(threshold, torch.Tensor) else luminance * (1.0 / float(threshold))
+    tiny = torch.finfo(luminance.dtype).tiny  # a threshold of 0: every pixel with light is a whole source
+    ratio = luminance / threshold.clamp_min(tiny) if isinstance(threshold, torch.Tensor) else \
+        luminance * (1.0 / max(float(threshold), tiny))
     # s = ln(max(L/t, 1))/ln(ramp): exactly 0 up to t, 1 at ramp·t to rounding
     if torch.is_grad_enabled() and ratio.requires_grad:
         s = torch.log(ratio.clamp_min(1.0)).mul(inv).clamp_max(1.0)
