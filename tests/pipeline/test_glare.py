@@ -91,6 +91,25 @@ def test_gradcheck_image_and_response():
     assert torch.autograd.gradcheck(lambda x: g(x, psf=psf, threshold=1e3), (img,), eps=1e-6, atol=1e-5)
 
 
+def test_gradcheck_through_the_source_weights_ramp():
+    """Pixels between the threshold and 4× it are part sources: their weight's derivative is in the
+    gradient (held fixed, as the step's mask was, the gradient would miss it and gradcheck would fail)."""
+    psf = _small_psf(m=5)
+    g = Glare(FOV, eye=EYE, ref_white=2.0, clamp=False, progress=False)
+    g.response.double()
+    img = (torch.rand(1, 3, 8, 8, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) + 0.5)
+    img[..., 4, 4] = 2e3  # 2× the threshold: halfway up the ramp in ln L
+    img[..., 2, 5] = 3.3e3
+    img.requires_grad_(True)
+    f = lambda x: g(x, psf=psf, threshold=1e3)  # noqa: E731
+    assert torch.autograd.gradcheck(f, (img,), eps=1e-6, atol=1e-5)
+    with torch.no_grad():
+        base = f(img)
+    # the step would treat the ramp's pixels as whole sources: a different image
+    assert not torch.allclose(base, Glare(FOV, eye=EYE, ref_white=2.0, clamp=False, progress=False, source_ramp=None)
+                              .double()(img.detach(), psf=psf, threshold=1e3), atol=1e-3)
+
+
 def test_batched_equals_single():
     g = Glare(FOV, eye=EYE, ref_white=5.0)
     psf = _small_psf()
