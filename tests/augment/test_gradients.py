@@ -110,9 +110,11 @@ def test_source_weight_is_smooth_at_both_ends():
 
 @pytest.mark.parametrize("output, response", [("display", "brightness"), ("display", "linear"), ("hdr", None)])
 def test_hdr_gradcheck_with_sources_near_the_threshold(output, response):
-    """HDR: a source just above the threshold, a pixel just below it: gradients exact (a step has none)."""
+    """HDR: a source just above the threshold, one halfway up the source weight's ramp (t … 4t), a pixel
+    just below it: gradients exact, through the weight too."""
     x = 5 + 20 * torch.rand(1, 3, 6, 6, dtype=torch.float64)
     x[0, :, 1, 2] = torch.tensor([101.0, 90.0, 80.0], dtype=torch.float64)  # max 101 ≥ 100 = t · white
+    x[0, :, 3, 1] = torch.tensor([200.0, 180.0, 150.0], dtype=torch.float64)  # 2t: weight 1/2
     x[0, :, 4, 4] = torch.tensor([99.0, 95.0, 90.0], dtype=torch.float64)
     f = lambda img: apply_glare(img, _kernels(), mode="hdr", output=output, response=response,  # noqa: E731
                                 white_luminance=2000.0, source_threshold=0.05, source_gain=3.0, matrices=MATRICES)
