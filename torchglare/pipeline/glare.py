@@ -78,7 +78,8 @@ def luminance_of(image: torch.Tensor, colourspace: str = "sRGB") -> torch.Tensor
 @dataclass
 class GlareInfo:
     """What one call of :class:`Glare` did (:meth:`Glare.forward_info`): the adaptation luminance and the
-    source threshold (cd/m²), the number of source pixels, the plan and the PSF (``None`` when nothing
+    source threshold (cd/m²), the number of source pixels (at or above the threshold; whole sources from
+    ``source_ramp`` × it), the plan and the PSF (``None`` when nothing
     glares), the PSF's ``outside`` fractions, the reference white used (cd/m²), the seconds per stage
     (``plan``, ``psf``, ``convolve``, ``response``), the response's input: ``stimulus``, the glared
     L, M, S, rod stimulus ``(B, 4, H, W)`` in cd/m² (scotopic cd/m² for rods), the reference
